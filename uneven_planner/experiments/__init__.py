@@ -1,0 +1,1 @@
+"""The paper's experiments (Q1 pose accuracy, Q2 stability cost, Q3 GD vs CEM)."""

@@ -1,0 +1,1 @@
+"""PyBullet world: terrain heightfields, the Husky, a simulated LiDAR, wheel control."""
