@@ -1,0 +1,92 @@
+"""Simulated spinning 3-D LiDAR (VLP-16-like) built on PyBullet ray casts.
+
+Rays start at the minimum range, so they begin outside the Husky's body, and hits on the
+robot itself are dropped as well. The default 16 x 360 rays (1 degree azimuth steps instead
+of a VLP-16's 0.2 degrees) keep a scan within a 10 Hz budget on one core.
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+import numpy as np
+import pybullet
+
+from uneven_planner.sim.world import HuskyWorld, rotation_matrix
+
+MAX_RAYS_PER_BATCH = 16384  # PyBullet's limit for one rayTestBatch call
+# Mounting in base_link: centred on the top plate (0.245 m above base_link) on a 0.25 m mast.
+DEFAULT_MOUNT = (0.0, 0.0, 0.495)
+
+
+class Lidar:
+    """Ray-cast LiDAR with evenly spaced channels and azimuth steps, mounted on base_link."""
+
+    def __init__(self, channels: int = 16, min_elevation_deg: float = -15.0,
+                 max_elevation_deg: float = 15.0, azimuth_steps: int = 360,
+                 min_range: float = 0.5, max_range: float = 20.0,
+                 mount_xyz: Sequence[float] = DEFAULT_MOUNT,
+                 mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
+                 num_threads: int = 1) -> None:
+        """Set up the ray pattern.
+
+        Args:
+            channels: number of vertical channels (laser rings).
+            min_elevation_deg, max_elevation_deg: elevation of the lowest / highest channel.
+            azimuth_steps: rays per channel over a full turn.
+            min_range, max_range: metres; rays start at ``min_range`` from the sensor.
+            mount_xyz: sensor origin in base_link, metres.
+            mount_rpy: sensor orientation in base_link, R = Rz Ry Rx, radians.
+            num_threads: threads PyBullet may use for the ray casts.
+        """
+        if channels < 1 or azimuth_steps < 1:
+            raise ValueError('a LiDAR needs at least one channel and one azimuth step')
+        if not 0.0 <= min_range < max_range:
+            raise ValueError(f'need 0 <= min_range < max_range, got {min_range}, {max_range}')
+        if len(mount_xyz) != 3 or len(mount_rpy) != 3:
+            raise ValueError('mount_xyz and mount_rpy take three numbers each')
+        self.min_range = float(min_range)
+        self.max_range = float(max_range)
+        self.mount_xyz = np.asarray(mount_xyz, dtype=np.float64)
+        self.mount_rotation = rotation_matrix(*(float(a) for a in mount_rpy))
+        self.num_threads = int(num_threads)
+        elevation = np.radians(np.linspace(min_elevation_deg, max_elevation_deg, channels))
+        azimuth = np.arange(azimuth_steps) * (2.0 * np.pi / azimuth_steps)
+        el, az = np.meshgrid(elevation, azimuth, indexing='ij')
+        # Unit ray directions in the sensor frame (x forward, y left, z up), channel-major.
+        self.directions = np.column_stack([
+            (np.cos(el) * np.cos(az)).ravel(),
+            (np.cos(el) * np.sin(az)).ravel(),
+            np.sin(el).ravel(),
+        ])
+
+    @property
+    def ray_count(self) -> int:
+        """Rays per scan."""
+        return len(self.directions)
+
+    def sensor_pose(self, world: HuskyWorld) -> tuple[np.ndarray, np.ndarray]:
+        """(origin (3,), rotation (3, 3) sensor-to-world) of the sensor in the world."""
+        x, y, z, roll, pitch, yaw = world.base_link_pose()
+        body = rotation_matrix(roll, pitch, yaw)
+        return np.array([x, y, z]) + body @ self.mount_xyz, body @ self.mount_rotation
+
+    def scan(self, world: HuskyWorld) -> np.ndarray:
+        """Cast every ray once; return the hits as (M, 3) float32 points in the sensor frame."""
+        origin, rot = self.sensor_pose(world)
+        world_dirs = self.directions @ rot.T
+        starts = origin + self.min_range * world_dirs
+        ends = origin + self.max_range * world_dirs
+        fractions = np.full(self.ray_count, np.nan)
+        for lo in range(0, self.ray_count, MAX_RAYS_PER_BATCH):
+            hi = min(lo + MAX_RAYS_PER_BATCH, self.ray_count)
+            # Lists, not arrays: PyBullet silently returns no hits for numpy arguments.
+            results = pybullet.rayTestBatch(starts[lo:hi].tolist(), ends[lo:hi].tolist(),
+                                            numThreads=self.num_threads,
+                                            physicsClientId=world.client)
+            for i, hit in enumerate(results, start=lo):
+                if hit[0] >= 0 and hit[0] != world.husky_id:
+                    fractions[i] = hit[2]
+        hit = np.isfinite(fractions)
+        ranges = self.min_range + fractions[hit] * (self.max_range - self.min_range)
+        return (self.directions[hit] * ranges[:, None]).astype(np.float32)
