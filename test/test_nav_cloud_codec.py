@@ -137,7 +137,7 @@ def test_decode_100k_points_is_fast():
 
 @st.composite
 def layouts(draw):
-    """A random valid layout and its structured dtype (with the x, y, z among other fields)."""
+    """Draw a valid layout and its structured dtype (x, y, z among other fields)."""
     names = ['x', 'y', 'z'] + [f'extra{i}' for i in range(draw(st.integers(0, 3)))]
     order = draw(st.permutations(names))
     offset, offsets, types = 0, {}, {}

@@ -153,7 +153,7 @@ def decode_xyz(fields: Sequence[Any], point_step: int, row_step: int, width: int
         xyz[:, 0] = cloud['x']
         xyz[:, 1] = cloud['y']
         xyz[:, 2] = cloud['z']
-    finite = np.isfinite(xyz).all(axis=1)
+    finite = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])
     if not finite.any():
         raise CloudError('no_finite', f'all {xyz.shape[0]} points are NaN or infinite')
     return xyz if finite.all() else xyz[finite]

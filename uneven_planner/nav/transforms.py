@@ -108,7 +108,7 @@ class Extrinsics:
 
     @property
     def matrix(self) -> np.ndarray:
-        """The 3x3 rotation child -> parent."""
+        """Return the 3x3 rotation child -> parent."""
         return rotation_matrix(*self.rpy)
 
     def apply(self, points: np.ndarray) -> np.ndarray:
