@@ -2,6 +2,7 @@
 
 import time
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from uneven_planner.nav.local_map import RollingMap
@@ -117,3 +118,25 @@ def test_100k_point_scans_take_a_few_milliseconds():
         query_times.append(time.perf_counter() - start)
     assert len(grid) > 30_000 and len(patch) > 10_000
     assert np.median(add_times) < 0.03 and np.median(query_times) < 0.01
+
+
+@settings(max_examples=60, deadline=None)
+@given(scans=st.lists(st.tuples(st.integers(0, 2**32 - 1), st.integers(1, 60),
+                                st.floats(0.0, 10.0)), min_size=1, max_size=6))
+def test_matches_a_dictionary_model_of_latest_wins(scans):
+    grid, model = RollingMap(cell_size=0.5), {}
+    for seed, count, stamp in scans:
+        points = np.random.default_rng(seed).uniform(-2.0, 2.0, size=(count, 3))
+        grid.add(points, stamp)
+        cells = {}
+        for x, y, z in points:
+            cells.setdefault((int(np.floor(x / 0.5)), int(np.floor(y / 0.5))), []).append(z)
+        for cell, zs in cells.items():
+            if cell not in model or model[cell][1] <= stamp:
+                model[cell] = (np.mean(zs), stamp)
+    out = grid.points((0.0, 0.0), 10.0)
+    got = {(int(np.floor(x / 0.5)), int(np.floor(y / 0.5))): z for x, y, z in out}
+    assert got.keys() == model.keys()
+    for cell, (z, _) in model.items():
+        assert got[cell] == pytest.approx(z)
+    assert grid.age(10.0) == pytest.approx(10.0 - max(s for _, _, s in scans))

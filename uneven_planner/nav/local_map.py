@@ -41,23 +41,21 @@ class RollingMap:
         self.keep_radius = float(keep_radius)
         self.max_cells = int(max_cells)
         self.reduce = reduce
-        self._keys = np.empty(0, dtype=np.int64)
-        self._heights = np.empty(0)
-        self._stamps = np.empty(0)
-        self._center: np.ndarray | None = None
+        self.clear()
 
     def __len__(self) -> int:
         """Return the number of cells held."""
         return int(self._keys.size)
 
     def clear(self) -> None:
-        """Forget every cell (e.g. when odometry is reset)."""
+        """Forget every cell and the last centre (e.g. when odometry is reset)."""
         self._keys = np.empty(0, dtype=np.int64)
         self._heights = np.empty(0)
         self._stamps = np.empty(0)
+        self._center: np.ndarray | None = None
 
     def add(self, points_odom: np.ndarray, stamp: float) -> int:
-        """Insert a scan already in the odom frame; return the number of cells it updated.
+        """Insert a scan already in the odom frame; return the number of cells it hit.
 
         Non-finite points (and absurd ones, beyond 2**29 cells) are skipped. When more than
         ``max_cells`` cells would be held, the ones farthest from the last :meth:`prune`

@@ -107,7 +107,7 @@ class TrackingController:
         self._reached = False
 
     def clear(self) -> None:
-        """Drop the trajectory: commands are zero until the next one."""
+        """Drop the trajectory: commands brake to zero until the next one."""
         self._t = None
         self._reached = False
 
