@@ -1,4 +1,5 @@
-"""Gridded terrain (a digital elevation model) and its ``.npz`` file format.
+"""
+Gridded terrain (a digital elevation model) and its ``.npz`` file format.
 
 The format (DESIGN.md): ``heights`` a 2-D float array in metres, rows along y and columns
 along x; ``resolution`` metres per cell; optional ``origin`` = (x, y) of cell [0, 0]'s centre,
@@ -23,12 +24,18 @@ class TerrainFileError(ValueError):
 
 @dataclass(frozen=True)
 class TerrainGrid:
-    """Regular height grid: ``heights[iy, ix]`` is the height at (xs[ix], ys[iy]).
+    """
+    Regular height grid: ``heights[iy, ix]`` is the height at (xs[ix], ys[iy]).
 
-    Attributes:
-        heights: (ny, nx) float64 heights in metres, rows along y, columns along x.
-        resolution: cell size in metres (the same along x and y).
-        origin: world (x, y) of cell [0, 0]'s centre.
+    Attributes
+    ----------
+    heights
+        (ny, nx) float64 heights in metres, rows along y, columns along x.
+    resolution
+        cell size in metres (the same along x and y).
+    origin
+        world (x, y) of cell [0, 0]'s centre.
+
     """
 
     heights: np.ndarray
@@ -113,10 +120,14 @@ class TerrainGrid:
                 & (y >= ymin + margin) & (y <= ymax - margin))
 
     def height_at(self, x, y) -> np.ndarray:
-        """Bilinearly interpolated height at world (x, y); broadcasts like NumPy.
+        """
+        Bilinearly interpolated height at world (x, y); broadcasts like NumPy.
 
-        Raises:
-            TerrainFileError: if any point lies off the grid.
+        Raises
+        ------
+        TerrainFileError
+            if any point lies off the grid.
+
         """
         x, y = np.broadcast_arrays(np.asarray(x, dtype=np.float64),
                                    np.asarray(y, dtype=np.float64))
@@ -158,10 +169,14 @@ class TerrainGrid:
 
 
 def load_terrain(path: PathLike) -> TerrainGrid:
-    """Read a terrain ``.npz`` file.
+    """
+    Read a terrain ``.npz`` file.
 
-    Raises:
-        TerrainFileError: with a one-line message naming the file, for any unusable file.
+    Raises
+    ------
+    TerrainFileError
+        with a one-line message naming the file, for any unusable file.
+
     """
     name = os.fspath(path)
     if not os.path.exists(name):

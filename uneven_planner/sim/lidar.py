@@ -1,4 +1,5 @@
-"""Simulated spinning 3-D LiDAR (VLP-16-like) built on PyBullet ray casts.
+"""
+Simulated spinning 3-D LiDAR (VLP-16-like) built on PyBullet ray casts.
 
 Rays start at the minimum range, so they begin outside the Husky's body, and hits on the
 robot itself are dropped as well. The default 16 x 360 rays (1 degree azimuth steps instead
@@ -28,16 +29,26 @@ class Lidar:
                  mount_xyz: Sequence[float] = DEFAULT_MOUNT,
                  mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
                  num_threads: int = 1) -> None:
-        """Set up the ray pattern.
+        """
+        Set up the ray pattern.
 
-        Args:
-            channels: number of vertical channels (laser rings).
-            min_elevation_deg, max_elevation_deg: elevation of the lowest / highest channel.
-            azimuth_steps: rays per channel over a full turn.
-            min_range, max_range: metres; rays start at ``min_range`` from the sensor.
-            mount_xyz: sensor origin in base_link, metres.
-            mount_rpy: sensor orientation in base_link, R = Rz Ry Rx, radians.
-            num_threads: threads PyBullet may use for the ray casts.
+        Parameters
+        ----------
+        channels
+            number of vertical channels (laser rings).
+        min_elevation_deg, max_elevation_deg
+            elevation of the lowest / highest channel.
+        azimuth_steps
+            rays per channel over a full turn.
+        min_range, max_range
+            metres; rays start at ``min_range`` from the sensor.
+        mount_xyz
+            sensor origin in base_link, metres.
+        mount_rpy
+            sensor orientation in base_link, R = Rz Ry Rx, radians.
+        num_threads
+            threads PyBullet may use for the ray casts.
+
         """
         if channels < 1 or azimuth_steps < 1:
             raise ValueError('a LiDAR needs at least one channel and one azimuth step')

@@ -1,4 +1,5 @@
-"""Seeded terrain generators for tests, benchmarks and the demo, and the bundled default terrain.
+"""
+Seeded terrain generators for tests, benchmarks and the demo, and the bundled default terrain.
 
 Every kind is a sum of smooth components (Gaussian bumps, Gaussian trenches and crests,
 smoothstep ramps, planes) whose widths are at least ~0.6 m, so a 0.1 m heightfield resolves
@@ -131,20 +132,29 @@ _GENERATORS = {
 
 def make_terrain(kind: str, seed: int, size: float = 30.0,
                  resolution: float = 0.1) -> TerrainGrid:
-    """Generate a square terrain of side ``size`` metres centred on (0, 0).
+    """
+    Generate a square terrain of side ``size`` metres centred on (0, 0).
 
-    Args:
-        kind: one of ``KINDS``: ``hills`` (smooth random bumps), ``ditch`` (a trench roughly
-            along y through the middle, hills around), ``ridge`` (a crest across the middle),
-            ``slope`` (an inclined plane with a ramped mesa), ``hazard`` (the demo: gentle
-            undulations with a steep hill or pit midway between (-5, 0) and (5, 0), narrow
-            enough to drive around).
-        seed: random seed; equal arguments give equal grids.
-        size: side length in metres.
-        resolution: cell size in metres.
+    Parameters
+    ----------
+    kind
+        one of ``KINDS``: ``hills`` (smooth random bumps), ``ditch`` (a trench roughly
+        along y through the middle, hills around), ``ridge`` (a crest across the middle),
+        ``slope`` (an inclined plane with a ramped mesa), ``hazard`` (the demo: gentle
+        undulations with a steep hill or pit midway between (-5, 0) and (5, 0), narrow
+        enough to drive around).
+    seed
+        random seed; equal arguments give equal grids.
+    size
+        side length in metres.
+    resolution
+        cell size in metres.
 
-    Raises:
-        ValueError: for an unknown kind or a size / resolution that gives no grid.
+    Raises
+    ------
+    ValueError
+        for an unknown kind or a size / resolution that gives no grid.
+
     """
     if kind not in _GENERATORS:
         raise ValueError(f'unknown terrain kind {kind!r}; choose one of {", ".join(KINDS)}')

@@ -1,4 +1,5 @@
-"""PyBullet world: a terrain heightfield and the Clearpath Husky of ``pybullet_data``.
+"""
+PyBullet world: a terrain heightfield and the Clearpath Husky of ``pybullet_data``.
 
 Each :class:`HuskyWorld` owns its own DIRECT physics client (never the global one), so several
 worlds can live in one process. Poses are reported for ``base_link`` (REP-105: x forward,
@@ -70,14 +71,22 @@ def _quaternion_from_matrix(rot: np.ndarray) -> tuple[float, float, float, float
 
 @dataclass(frozen=True)
 class SettledPose:
-    """Pose of ``base_link`` after the braked Husky came to rest on the terrain.
+    """
+    Pose of ``base_link`` after the braked Husky came to rest on the terrain.
 
-    Attributes:
-        x, y, z: base_link origin in the world, metres.
-        roll, pitch, yaw: radians, R = Rz(yaw) Ry(pitch) Rx(roll).
-        wheels_in_contact: wheels touching the terrain at the end (0..4).
-        steps: physics steps taken.
-        settled: False if the step cap ended the settling before the robot came to rest.
+    Attributes
+    ----------
+    x, y, z
+        base_link origin in the world, metres.
+    roll, pitch, yaw
+        radians, R = Rz(yaw) Ry(pitch) Rx(roll).
+    wheels_in_contact
+        wheels touching the terrain at the end (0..4).
+    steps
+        physics steps taken.
+    settled
+        False if the step cap ended the settling before the robot came to rest.
+
     """
 
     x: float
@@ -92,20 +101,28 @@ class SettledPose:
 
 
 class HuskyWorld:
-    """A Husky on a heightfield terrain, in a private PyBullet DIRECT client.
+    """
+    A Husky on a heightfield terrain, in a private PyBullet DIRECT client.
 
     Use as a context manager, or call :meth:`close`.
     """
 
     def __init__(self, grid: TerrainGrid, rate_hz: float = 240.0, friction: float = 1.0,
                  wheel_torque: float = 40.0) -> None:
-        """Build the terrain and load the Husky (parked at the grid centre until reset).
+        """
+        Build the terrain and load the Husky (parked at the grid centre until reset).
 
-        Args:
-            grid: terrain to drive on.
-            rate_hz: physics rate; one :meth:`step` advances 1 / rate_hz seconds.
-            friction: lateral friction of the ground and of the wheels.
-            wheel_torque: force limit of each wheel's velocity motor (and brake), N m.
+        Parameters
+        ----------
+        grid
+            terrain to drive on.
+        rate_hz
+            physics rate; one :meth:`step` advances 1 / rate_hz seconds.
+        friction
+            lateral friction of the ground and of the wheels.
+        wheel_torque
+            force limit of each wheel's velocity motor (and brake), N m.
+
         """
         if not np.isfinite(rate_hz) or rate_hz <= 0:
             raise ValueError(f'physics rate must be positive, got {rate_hz!r}')
@@ -221,7 +238,7 @@ class HuskyWorld:
 
     @property
     def time(self) -> float:
-        """Simulated seconds since construction."""
+        """Return the simulated seconds since construction."""
         return self._steps * self.dt
 
     def step(self, n: int = 1) -> None:
@@ -271,7 +288,7 @@ class HuskyWorld:
                                          physicsClientId=self.client)
 
     def wheels_in_contact(self) -> int:
-        """Number of wheels touching the terrain."""
+        """Count the wheels touching the terrain."""
         touching = {c[3] for c in self._contacts()}
         return sum(1 for j in self.wheel_joints if j in touching)
 
@@ -295,13 +312,17 @@ class HuskyWorld:
         self.set_wheel_velocities(0.0, 0.0)
 
     def reset(self, x: float, y: float, yaw: float, drop: float = 0.02) -> None:
-        """Place the Husky at rest at planar pose (x, y, yaw), wheels ``drop`` m above the ground.
+        """
+        Place the Husky at rest at planar pose (x, y, yaw), wheels ``drop`` m above the ground.
 
         Roll and pitch start from the plane through the terrain under the four wheels, so the
         robot lands on all of them nearly at once. Wheels are braked.
 
-        Raises:
-            ValueError: if the robot would not fit on the terrain there.
+        Raises
+        ------
+        ValueError
+            if the robot would not fit on the terrain there.
+
         """
         corners = self.wheel_centers[:, :2]
         footprint = float(np.max(np.linalg.norm(corners, axis=1))) + self.wheel_radius
@@ -338,7 +359,8 @@ class HuskyWorld:
     def settle(self, x: float, y: float, yaw: float, max_steps: int = 1200,
                min_steps: int = 60, linear_tol: float = 2e-3, angular_tol: float = 5e-3,
                quiet_steps: int = 30) -> SettledPose:
-        """Drop the braked Husky at (x, y, yaw) and let it come to rest.
+        """
+        Drop the braked Husky at (x, y, yaw) and let it come to rest.
 
         Stops once the base has moved slower than ``linear_tol`` m/s and ``angular_tol``
         rad/s for ``quiet_steps`` consecutive steps (after ``min_steps``), or at ``max_steps``.
