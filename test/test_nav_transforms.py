@@ -1,5 +1,7 @@
 """Rotation conventions (R = Rz Ry Rx, quaternions x, y, z, w) and rigid transforms."""
 
+import time
+
 from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
@@ -93,3 +95,13 @@ def test_extrinsics_validate():
     for xyz, rpy in (((0, 0), (0, 0, 0)), ((0, 0, np.nan), (0, 0, 0)), ((0, 0, 0), (0, 0))):
         with pytest.raises(ValueError):
             Extrinsics(xyz, rpy)
+
+
+def test_transform_100k_points_is_fast():
+    points = np.random.default_rng(2).normal(size=(100_000, 3))
+    times = []
+    for _ in range(20):
+        start = time.perf_counter()
+        transform_points(points, (1.0, 2.0, 0.5), (0.1, -0.2, 1.0))
+        times.append(time.perf_counter() - start)
+    assert np.median(times) < 0.01

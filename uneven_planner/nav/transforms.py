@@ -88,7 +88,10 @@ def transform_points(points: np.ndarray, xyz: Sequence[float],
     points = np.asarray(points, dtype=float)
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f'points must have shape (M, 3), got {points.shape}')
-    return points @ rotation_matrix(*rpy).T + np.asarray(xyz, dtype=float)
+    # A C-ordered right operand: with the transposed view OpenBLAS took its threaded path and,
+    # on a busy 2-core machine, 100k points took up to 150 ms instead of 0.2 ms.
+    rotation_t = np.ascontiguousarray(rotation_matrix(*rpy).T)
+    return points @ rotation_t + np.asarray(xyz, dtype=float)
 
 
 @dataclass(frozen=True)
