@@ -147,7 +147,7 @@ def test_bound_constraints_match_positions():
 
 
 def _curved_xi():
-    """A turning trajectory from rest to rest, via the initial guess plus a bump."""
+    """Build a turning trajectory from rest to rest: the initial guess plus a bump."""
     xi = np.array(tr.initial_guess(BASIS, [0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [4.0, 0.0]))
     xi[11 + 3:11 + 8] += 2.0  # interior y control points: an arc to the left
     return xi

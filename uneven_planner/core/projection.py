@@ -1,0 +1,121 @@
+"""
+Projection QP of the paper's projected gradient descent.
+
+xi = argmin 1/2 |xi - xi_bar|^2 s.t. A_eq xi = b_eq, A xi <= b: the Euclidean projection of a
+gradient step xi_bar onto the boundary conditions and the position bounds. Two solvers:
+``project_qpsolvers`` is the one-shot reference through qpsolvers; ``Projector`` sets OSQP up
+once per basis and re-solves with new data only, warm-started from the last solution, for the
+planner's inner loop.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import jax
+import numpy as np
+import osqp
+import qpsolvers
+import scipy.sparse as sp
+from uneven_planner.core.trajectory import boundary_constraints, TrajectoryBasis
+
+
+class ProjectionError(RuntimeError):
+    """The projection QP is infeasible or the solver did not converge; one-line message."""
+
+
+def project_qpsolvers(xi_bar: jax.Array, A_eq: jax.Array, b_eq: jax.Array, A: jax.Array,
+                      b: jax.Array, eps: float = 1e-9) -> np.ndarray:
+    """
+    Project xi_bar onto {A_eq xi = b_eq, A xi <= b} with OSQP through qpsolvers.
+
+    A fresh solve per call with tolerances ``eps`` (absolute and relative) and polishing, as a
+    reference; raises ProjectionError if OSQP reports anything but solved.
+    """
+    xi_bar = np.asarray(xi_bar, dtype=float)
+    problem = qpsolvers.Problem(
+        P=sp.eye(xi_bar.size, format='csc'), q=-xi_bar,
+        G=sp.csc_matrix(np.asarray(A, dtype=float)), h=np.asarray(b, dtype=float),
+        A=sp.csc_matrix(np.asarray(A_eq, dtype=float)), b=np.asarray(b_eq, dtype=float))
+    with warnings.catch_warnings():
+        warnings.simplefilter('ignore')  # qpsolvers warns on failure; we raise instead.
+        solution = qpsolvers.solve_problem(
+            problem, solver='osqp', eps_abs=eps, eps_rel=eps, polishing=True, max_iter=100000)
+    if not solution.found:
+        status = solution.extras['info'].status
+        raise ProjectionError(f'projection QP failed: OSQP status {status!r}')
+    return np.array(solution.x)
+
+
+class Projector:
+    """
+    OSQP set up once for a basis; each ``project`` call changes only q, l and u.
+
+    The constraints are [A_eq; W_x; W_y] xi in [l, u]: the 12 boundary rows with l = u = b_eq,
+    then the sampled positions x_k, y_k with l = lower, u = upper. This is the same feasible
+    set as ``bound_constraints``' A xi <= b with half the rows. P = I never changes, so OSQP's
+    KKT factorisation is reused across calls (refactorised only when adaptive rho changes),
+    and each solve starts from the previous primal-dual solution.
+
+    Tolerances: eps_abs = eps_rel = 1e-6 with polishing, which lands on the active set and
+    leaves errors ~1e-12 (OSQP's default 1e-3 leaves cm-level errors). Where polishing fails
+    (a degenerate active set: the curve touching a bound between two samples), ADMM's 1e-6
+    residuals can still mean 1e-4 m errors, so that call is re-solved once at eps / 100.
+    """
+
+    def __init__(self, basis: TrajectoryBasis, eps: float = 1e-6, polish: bool = True,
+                 max_iter: int = 50000) -> None:
+        """Build the constraint matrix of ``basis`` and run OSQP's setup."""
+        zeros = np.zeros(2)
+        a_eq = np.asarray(boundary_constraints(basis, zeros, zeros, zeros, zeros)[0])
+        positions = np.kron(np.eye(2), np.asarray(basis.W))
+        self.num_steps = basis.num_steps
+        self.num_coeffs = basis.num_coeffs
+        self._num_eq = a_eq.shape[0]
+        self._eps = eps
+        self._polish = polish
+        matrix = sp.csc_matrix(np.vstack([a_eq, positions]))
+        rows = matrix.shape[0]
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P=sp.eye(self.num_coeffs, format='csc'), q=np.zeros(self.num_coeffs), A=matrix,
+            l=np.full(rows, -np.inf), u=np.full(rows, np.inf), eps_abs=eps, eps_rel=eps,
+            polishing=polish, warm_starting=True, max_iter=max_iter, verbose=False)
+
+    def project(self, xi_bar: jax.Array, b_eq: jax.Array, lower_xy: jax.Array,
+                upper_xy: jax.Array) -> np.ndarray:
+        """
+        Project xi_bar (22,) onto A_eq xi = b_eq and lower <= x_k, y_k <= upper.
+
+        ``b_eq`` is the second output of ``boundary_constraints``. Raises ProjectionError if
+        the problem is infeasible (e.g. the start or goal outside the bounds) or OSQP fails.
+        """
+        xi_bar = np.asarray(xi_bar, dtype=float)
+        b_eq = np.asarray(b_eq, dtype=float)
+        lower = np.asarray(lower_xy, dtype=float)
+        upper = np.asarray(upper_xy, dtype=float)
+        if xi_bar.shape != (self.num_coeffs,) or b_eq.shape != (self._num_eq,):
+            raise ProjectionError(
+                f'expected xi_bar ({self.num_coeffs},) and b_eq ({self._num_eq},), got '
+                f'{xi_bar.shape} and {b_eq.shape}')
+        if not (np.all(np.isfinite(xi_bar)) and np.all(np.isfinite(b_eq))):
+            raise ProjectionError('projection input is not finite')
+        if not np.all(lower <= upper):
+            raise ProjectionError(f'empty position bounds: lower {lower} > upper {upper}')
+        k = self.num_steps
+        l_vec = np.concatenate([b_eq, np.repeat(lower, k)])
+        u_vec = np.concatenate([b_eq, np.repeat(upper, k)])
+        self._solver.update(q=-xi_bar, l=l_vec, u=u_vec)
+        result = self._solver.solve(raise_error=False)
+        solved = result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        if solved and self._polish and result.info.status_polish != 1:
+            fine = self._eps * 1e-2
+            self._solver.update_settings(eps_abs=fine, eps_rel=fine)
+            result = self._solver.solve(raise_error=False)
+            self._solver.update_settings(eps_abs=self._eps, eps_rel=self._eps)
+            solved = result.info.status_val == osqp.SolverStatus.OSQP_SOLVED
+        if not solved:
+            # Do not warm-start the next call from an infeasibility certificate.
+            self._solver.warm_start(x=np.zeros(self.num_coeffs), y=np.zeros(l_vec.size))
+            raise ProjectionError(f'projection QP failed: OSQP status {result.info.status!r}')
+        return np.array(result.x)
