@@ -120,23 +120,46 @@ def test_100k_point_scans_take_a_few_milliseconds():
     assert np.median(add_times) < 0.03 and np.median(query_times) < 0.01
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=80, deadline=None)
 @given(scans=st.lists(st.tuples(st.integers(0, 2**32 - 1), st.integers(1, 60),
-                                st.floats(0.0, 10.0)), min_size=1, max_size=6))
-def test_matches_a_dictionary_model_of_latest_wins(scans):
-    grid, model = RollingMap(cell_size=0.5), {}
-    for seed, count, stamp in scans:
+                                st.floats(0.0, 10.0), st.booleans()), min_size=1, max_size=6),
+       reduce=st.sampled_from(['mean', 'max']))
+def test_matches_a_dictionary_model_of_latest_wins(scans, reduce):
+    # A far point makes the scan's bounding box too large for bincount: the sort path.
+    grid, model = RollingMap(cell_size=0.5, reduce=reduce), {}
+    for seed, count, stamp, wide in scans:
         points = np.random.default_rng(seed).uniform(-2.0, 2.0, size=(count, 3))
+        if wide:
+            points = np.vstack([points, [600.0, -600.0, 1.0]])
         grid.add(points, stamp)
         cells = {}
         for x, y, z in points:
             cells.setdefault((int(np.floor(x / 0.5)), int(np.floor(y / 0.5))), []).append(z)
         for cell, zs in cells.items():
             if cell not in model or model[cell][1] <= stamp:
-                model[cell] = (np.mean(zs), stamp)
-    out = grid.points((0.0, 0.0), 10.0)
+                model[cell] = (np.mean(zs) if reduce == 'mean' else np.max(zs), stamp)
+    out = grid.points((0.0, 0.0), 1000.0)
     got = {(int(np.floor(x / 0.5)), int(np.floor(y / 0.5))): z for x, y, z in out}
     assert got.keys() == model.keys()
     for cell, (z, _) in model.items():
         assert got[cell] == pytest.approx(z)
-    assert grid.age(10.0) == pytest.approx(10.0 - max(s for _, _, s in scans))
+    assert grid.age(10.0) == pytest.approx(10.0 - max(scan[2] for scan in scans))
+
+
+def test_after_a_prune_points_beyond_keep_radius_plus_margin_are_skipped():
+    grid = RollingMap(keep_radius=12.0, crop_margin=2.0)
+    far = np.array([[13.5, 0.0, 1.0], [0.0, -14.5, 1.0], [30.0, 30.0, 1.0]])
+    assert grid.add(far, 0.0) == 3
+    grid.clear()
+    grid.prune((0.0, 0.0))
+    assert grid.add(far, 0.0) == 1
+    np.testing.assert_allclose(grid.points((0, 0), 20.0)[:, :2], [[13.55, 0.05]])
+
+
+def test_queries_reject_a_non_finite_centre():
+    grid = RollingMap()
+    grid.add(np.zeros((1, 3)), 0.0)
+    for call in (grid.prune, lambda c: grid.points(c, 1.0), lambda c: grid.coverage(c, 1.0)):
+        with pytest.raises(ValueError):
+            call((np.nan, 0.0))
+    assert len(grid) == 1
