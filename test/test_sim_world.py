@@ -145,3 +145,16 @@ def test_chassis_contact_is_reported():
     with HuskyWorld(grid) as world:
         world.settle(0.0, 0.0, 0.0)
         assert world.chassis_touches_ground()
+
+
+def test_settles_and_stays_on_uneven_terrain():
+    grid = make_terrain('hills', 1, size=14.0)
+    rng = np.random.default_rng(2)
+    with HuskyWorld(grid) as world:
+        for x, y, yaw in rng.uniform([-4, -4, -np.pi], [4, 4, np.pi], size=(5, 3)):
+            pose = world.settle(x, y, yaw)
+            assert pose.settled and pose.wheels_in_contact >= 3
+            world.step(240)
+            later = world.base_link_pose()
+            assert np.hypot(later[0] - pose.x, later[1] - pose.y) < 5e-3
+            assert abs(later[3] - pose.roll) < np.radians(0.2)

@@ -357,31 +357,35 @@ class HuskyWorld:
         self.brake()
 
     def settle(self, x: float, y: float, yaw: float, max_steps: int = 1200,
-               min_steps: int = 60, linear_tol: float = 2e-3, angular_tol: float = 5e-3,
-               quiet_steps: int = 30) -> SettledPose:
+               window: int = 24, position_tol: float = 5e-4,
+               angle_tol: float = 1e-3) -> SettledPose:
         """
         Drop the braked Husky at (x, y, yaw) and let it come to rest.
 
-        Stops once the base has moved slower than ``linear_tol`` m/s and ``angular_tol``
-        rad/s for ``quiet_steps`` consecutive steps (after ``min_steps``), or at ``max_steps``.
+        Steps in windows of ``window`` steps until, over one whole window (after the first),
+        base_link moved less than ``position_tol`` metres and turned less than ``angle_tol``
+        radians, or until ``max_steps``. Whole windows rather than instantaneous velocities,
+        because contact chatter keeps a resting body's velocity flickering at ~1e-3.
         The returned (x, y, yaw) are where it came to rest, which can differ from the request
         by the brake's creep and three-wheel stances.
         """
         self.reset(x, y, yaw)
-        quiet = 0
+        window = max(int(window), 1)
         steps = 0
         settled = False
+        before = np.array(self.base_link_pose())
         while steps < max_steps:
-            self.step()
-            steps += 1
-            linear, angular = pybullet.getBaseVelocity(self.husky_id,
-                                                       physicsClientId=self.client)
-            still = (np.linalg.norm(linear) < linear_tol
-                     and np.linalg.norm(angular) < angular_tol)
-            quiet = quiet + 1 if still else 0
-            if steps >= min_steps and quiet >= quiet_steps:
+            n = min(window, max_steps - steps)
+            self.step(n)
+            steps += n
+            after = np.array(self.base_link_pose())
+            turn = np.abs(np.angle(np.exp(1j * (after[3:] - before[3:]))))
+            if (steps > window and n == window
+                    and np.linalg.norm(after[:3] - before[:3]) < position_tol
+                    and turn.max() < angle_tol):
                 settled = True
                 break
+            before = after
         bx, by, bz, roll, pitch, byaw = self.base_link_pose()
         return SettledPose(x=bx, y=by, yaw=byaw, z=bz, roll=roll, pitch=pitch,
                            wheels_in_contact=self.wheels_in_contact(), steps=steps,
