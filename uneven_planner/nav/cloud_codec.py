@@ -148,15 +148,15 @@ def decode_xyz(fields: Sequence[Any], point_step: int, row_step: int, width: int
     else:
         rows = np.frombuffer(buffer, dtype=np.uint8).reshape(height, row_step)
         cloud = np.ascontiguousarray(rows[:, :width * point_step]).view(dtype).reshape(-1)
-    xyz = np.empty((cloud.shape[0], 3))
-    with np.errstate(invalid='ignore'):  # signalling NaNs warn when widened; dropped below
-        xyz[:, 0] = cloud['x']
-        xyz[:, 1] = cloud['y']
-        xyz[:, 2] = cloud['z']
-    finite = np.isfinite(xyz[:, 0]) & np.isfinite(xyz[:, 1]) & np.isfinite(xyz[:, 2])
-    if not finite.any():
-        raise CloudError('no_finite', f'all {xyz.shape[0]} points are NaN or infinite')
-    return xyz if finite.all() else xyz[finite]
+    columns = [cloud[axis] for axis in 'xyz']  # strided views into the buffer, no copy
+    finite = np.isfinite(columns[0]) & np.isfinite(columns[1]) & np.isfinite(columns[2])
+    count = int(np.count_nonzero(finite))
+    if count == 0:
+        raise CloudError('no_finite', f'all {finite.size} points are NaN or infinite')
+    xyz = np.empty((count, 3))
+    for i, column in enumerate(columns):  # column by column: masking (N, 3) rows is slower
+        xyz[:, i] = column if count == finite.size else column[finite]
+    return xyz
 
 
 def encode_xyz(points: np.ndarray) -> tuple[list[CloudField], int, int, bytes]:

@@ -89,9 +89,11 @@ def transform_points(points: np.ndarray, xyz: Sequence[float],
     if points.ndim != 2 or points.shape[1] != 3:
         raise ValueError(f'points must have shape (M, 3), got {points.shape}')
     # A C-ordered right operand: with the transposed view OpenBLAS took its threaded path and,
-    # on a busy 2-core machine, 100k points took up to 150 ms instead of 0.2 ms.
-    rotation_t = np.ascontiguousarray(rotation_matrix(*rpy).T)
-    return points @ rotation_t + np.asarray(xyz, dtype=float)
+    # on a busy 2-core machine, 100k points took up to 150 ms instead of 0.2 ms. Adding the
+    # translation in place is also ~3x faster than a broadcast into a new array.
+    out = points @ np.ascontiguousarray(rotation_matrix(*rpy).T)
+    out += np.asarray(xyz, dtype=float)
+    return out
 
 
 @dataclass(frozen=True)
