@@ -1,5 +1,4 @@
-"""
-Gridded terrain (a digital elevation model) and its ``.npz`` file format.
+"""Gridded terrain (a digital elevation model) and its ``.npz`` file format.
 
 The format (DESIGN.md): ``heights`` a 2-D float array in metres, rows along y and columns
 along x; ``resolution`` metres per cell; optional ``origin`` = (x, y) of cell [0, 0]'s centre,
@@ -24,8 +23,7 @@ class TerrainFileError(ValueError):
 
 @dataclass(frozen=True)
 class TerrainGrid:
-    """
-    Regular height grid: ``heights[iy, ix]`` is the height at (xs[ix], ys[iy]).
+    """Regular height grid: ``heights[iy, ix]`` is the height at (xs[ix], ys[iy]).
 
     Attributes
     ----------
@@ -120,8 +118,7 @@ class TerrainGrid:
                 & (y >= ymin + margin) & (y <= ymax - margin))
 
     def height_at(self, x, y) -> np.ndarray:
-        """
-        Bilinearly interpolated height at world (x, y); broadcasts like NumPy.
+        """Bilinearly interpolated height at world (x, y); broadcasts like NumPy.
 
         Raises
         ------
@@ -169,8 +166,7 @@ class TerrainGrid:
 
 
 def load_terrain(path: PathLike) -> TerrainGrid:
-    """
-    Read a terrain ``.npz`` file.
+    """Read a terrain ``.npz`` file.
 
     Raises
     ------

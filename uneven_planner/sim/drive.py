@@ -1,5 +1,4 @@
-"""
-Skid-steer base driver: (v, omega) commands to wheel speeds, as a real Husky base does.
+"""Skid-steer base driver: (v, omega) commands to wheel speeds, as a real Husky base does.
 
 Open-loop skid steer turns at only 0.2-0.4 of the commanded rate (the wheels scrub
 sideways), so the yaw rate is closed by a PI loop on the measured rate (the gyro: the body-z
@@ -21,8 +20,7 @@ class SkidSteerDriver:
     def __init__(self, world: HuskyWorld, max_wheel_speed: float = 1.0,
                  max_acceleration: float = 1.5, timeout: float = 0.5, kp: float = 2.0,
                  ki: float = 2.0, max_correction: float = 3.0) -> None:
-        """
-        Attach to ``world``.
+        """Attach to ``world``.
 
         Parameters
         ----------

@@ -1,5 +1,4 @@
-"""
-Simulated spinning 3-D LiDAR (VLP-16-like) built on PyBullet ray casts.
+"""Simulated spinning 3-D LiDAR (VLP-16-like) built on PyBullet ray casts.
 
 Rays start at the minimum range, so they begin outside the Husky's body, and hits on the
 robot itself are dropped as well. The default 16 x 360 rays (1 degree azimuth steps instead
@@ -29,8 +28,7 @@ class Lidar:
                  mount_xyz: Sequence[float] = DEFAULT_MOUNT,
                  mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
                  num_threads: int = 1) -> None:
-        """
-        Set up the ray pattern.
+        """Set up the ray pattern.
 
         Parameters
         ----------

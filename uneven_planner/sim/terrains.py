@@ -1,5 +1,4 @@
-"""
-Seeded terrain generators for tests, benchmarks and the demo, and the bundled default terrain.
+"""Seeded terrain generators for tests, benchmarks and the demo, and the bundled default terrain.
 
 Every kind is a sum of smooth components (Gaussian bumps, Gaussian trenches and crests,
 smoothstep ramps, planes) whose widths are at least ~0.6 m, so a 0.1 m heightfield resolves
@@ -132,8 +131,7 @@ _GENERATORS = {
 
 def make_terrain(kind: str, seed: int, size: float = 30.0,
                  resolution: float = 0.1) -> TerrainGrid:
-    """
-    Generate a square terrain of side ``size`` metres centred on (0, 0).
+    """Generate a square terrain of side ``size`` metres centred on (0, 0).
 
     Parameters
     ----------

@@ -1,5 +1,4 @@
-"""
-PyBullet world: a terrain heightfield and the Clearpath Husky of ``pybullet_data``.
+"""PyBullet world: a terrain heightfield and the Clearpath Husky of ``pybullet_data``.
 
 Each :class:`HuskyWorld` owns its own DIRECT physics client (never the global one), so several
 worlds can live in one process. Poses are reported for ``base_link`` (REP-105: x forward,
@@ -71,8 +70,7 @@ def _quaternion_from_matrix(rot: np.ndarray) -> tuple[float, float, float, float
 
 @dataclass(frozen=True)
 class SettledPose:
-    """
-    Pose of ``base_link`` after the braked Husky came to rest on the terrain.
+    """Pose of ``base_link`` after the braked Husky came to rest on the terrain.
 
     Attributes
     ----------
@@ -101,16 +99,14 @@ class SettledPose:
 
 
 class HuskyWorld:
-    """
-    A Husky on a heightfield terrain, in a private PyBullet DIRECT client.
+    """A Husky on a heightfield terrain, in a private PyBullet DIRECT client.
 
     Use as a context manager, or call :meth:`close`.
     """
 
     def __init__(self, grid: TerrainGrid, rate_hz: float = 240.0, friction: float = 1.0,
                  wheel_torque: float = 40.0) -> None:
-        """
-        Build the terrain and load the Husky (parked at the grid centre until reset).
+        """Build the terrain and load the Husky (parked at the grid centre until reset).
 
         Parameters
         ----------
@@ -312,8 +308,7 @@ class HuskyWorld:
         self.set_wheel_velocities(0.0, 0.0)
 
     def reset(self, x: float, y: float, yaw: float, drop: float = 0.02) -> None:
-        """
-        Place the Husky at rest at planar pose (x, y, yaw), wheels ``drop`` m above the ground.
+        """Place the Husky at rest at planar pose (x, y, yaw), wheels ``drop`` m above the ground.
 
         Roll and pitch start from the plane through the terrain under the four wheels, so the
         robot lands on all of them nearly at once. Wheels are braked.
@@ -359,8 +354,7 @@ class HuskyWorld:
     def settle(self, x: float, y: float, yaw: float, max_steps: int = 1200,
                window: int = 24, position_tol: float = 5e-4,
                angle_tol: float = 1e-3) -> SettledPose:
-        """
-        Drop the braked Husky at (x, y, yaw) and let it come to rest.
+        """Drop the braked Husky at (x, y, yaw) and let it come to rest.
 
         Steps in windows of ``window`` steps until, over one whole window (after the first),
         base_link moved less than ``position_tol`` metres and turned less than ``angle_tol``
