@@ -1,0 +1,362 @@
+"""Fit the paper's Fourier terrain model to a point cloud over the robot's 7 m patch.
+
+Two fitters, both returning a :class:`FourierTerrain` in the patch's local frame:
+
+- :func:`fit_ridge` (default): fixed low-wavenumber frequencies on a lattice, closed-form ridge
+  least squares in float64. Because every wavevector sits on a lattice of spacing ``dk``, every
+  entry of the normal equations is a sum of ``w_p exp(i q . u_p)`` for a lattice ``q``; those sums
+  factor as ``X^T diag(w) Y`` with ``X = exp(i dk a u)``, ``Y = exp(i dk b v)``, so the
+  (2N x 2N) Gram matrix costs ~(4I+1)(3J+1) ~ 1.3k complex products per point instead of
+  (2N)^2 = 40k. The result is exact, not an approximation.
+- :func:`fit_gradient_descent`: the paper's method, Adam on all frequencies and weights of the
+  least-squares loss, warm started from a previous fit.
+
+Points are first binned on a square grid (``bin_size``): each occupied bin becomes one point at
+the centroid of its points, carrying their mean height, all bins weighted equally. Binning makes
+the fit an area-weighted one (a LiDAR's dense near field would otherwise dominate), averages
+sensor noise, and bounds the work. Rows with a NaN or infinite coordinate are dropped (LiDAR
+drivers mark missing returns that way); points outside the disc are ignored.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache, partial
+import time
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import jax.scipy.linalg as jsl
+import numpy as np
+import optax
+
+from uneven_planner.core.terrain import FourierTerrain, height, PATCH_RADIUS
+
+DEFAULT_FREQUENCIES = 100
+DEFAULT_RIDGE = 1e-8
+DEFAULT_BIN_SIZE = 0.15
+DEFAULT_MAX_POINTS = 8192
+# Longest period of the lattice, in patch diameters: >1 so that the disc's data need not be
+# periodic across the lattice's period (no wrap-around constraint between opposite edges).
+PERIOD_FACTOR = 1.25
+
+
+def frequency_lattice(num_frequencies: int) -> np.ndarray:
+    """Integer lattice indices (N + 1, 2) of the fit's wavevectors, lowest |k| first.
+
+    A half plane (j > 0, or j = 0 and i >= 0) suffices, since cos and sin of -k are those of k up
+    to sign. The cosine terms use rows 0..N-1 (row 0 is the zero frequency, the mean) and the
+    sine terms rows 1..N, so all 2N basis functions are independent. Multiply by
+    :func:`lattice_spacing` for wavenumbers in rad/m.
+    """
+    if num_frequencies < 1:
+        raise ValueError(f'num_frequencies must be at least 1, got {num_frequencies}')
+    extent = int(np.ceil(np.sqrt(2.0 * (num_frequencies + 1) / np.pi))) + 2
+    i, j = np.meshgrid(np.arange(-extent, extent + 1), np.arange(0, extent + 1), indexing='ij')
+    i, j = i.ravel(), j.ravel()
+    keep = (j > 0) | (i >= 0)
+    i, j = i[keep], j[keep]
+    order = np.lexsort((np.arctan2(j, i), i * i + j * j))
+    return np.column_stack([i[order], j[order]])[:num_frequencies + 1]
+
+
+def lattice_spacing(radius: float) -> float:
+    """Wavenumber spacing dk (rad/m) of the lattice for a patch of the given radius."""
+    return 2.0 * np.pi / (2.0 * radius * PERIOD_FACTOR)
+
+
+def _validated(points, center, radius: float) -> tuple[np.ndarray, np.ndarray]:
+    """Finite points inside the disc, as local (u, v, z) rows, and the centre as floats."""
+    pts = np.asarray(points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ValueError(f'points must be an (M, 3) array of x, y, z, got shape {pts.shape}')
+    c = np.asarray(center, dtype=np.float64)
+    if c.shape != (2,) or not np.all(np.isfinite(c)):
+        raise ValueError(f'center must be two finite numbers x, y, got {center!r}')
+    if not np.isfinite(radius) or radius <= 0.0:
+        raise ValueError(f'radius must be a positive number, got {radius!r}')
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    local = pts - np.array([c[0], c[1], 0.0])
+    return local[np.hypot(local[:, 0], local[:, 1]) <= radius], c
+
+
+def _binned(local: np.ndarray, radius: float, bin_size: float, num_frequencies: int,
+            max_points: int) -> tuple[np.ndarray, int]:
+    """Bin centroids as a (max_points, 4) array of u, v, z, weight (padding has weight 0).
+
+    If more bins are occupied than ``max_points``, a fixed-seed random subset is kept.
+    """
+    if not np.isfinite(bin_size) or bin_size <= 0.0:
+        raise ValueError(f'bin_size must be a positive number, got {bin_size!r}')
+    cells = int(np.ceil(2.0 * radius / bin_size))
+    ij = np.clip(((local[:, :2] + radius) / bin_size).astype(np.int64), 0, cells - 1)
+    key = ij[:, 0] * cells + ij[:, 1]
+    counts = np.bincount(key, minlength=cells * cells)
+    occupied = np.flatnonzero(counts)
+    needed = 2 * num_frequencies
+    if occupied.size < needed:
+        raise ValueError(
+            f'too few points to fit {num_frequencies} frequencies: need points in at least '
+            f'{needed} distinct {bin_size:g} m bins inside the {radius:g} m patch, got '
+            f'{occupied.size} ({local.shape[0]} points)')
+    sums = np.stack([np.bincount(key, local[:, k], minlength=cells * cells)[occupied]
+                     for k in range(3)], axis=1)
+    cent = sums / counts[occupied, None]
+    if cent.shape[0] > max_points:
+        cent = cent[np.random.default_rng(0).choice(cent.shape[0], max_points, replace=False)]
+    out = np.zeros((max_points, 4))
+    out[:cent.shape[0], :3] = cent
+    out[:cent.shape[0], 3] = 1.0
+    return out, int(cent.shape[0])
+
+
+def _lattice_sum_index(ab: np.ndarray, i_max: int, width: int) -> tuple[np.ndarray, np.ndarray]:
+    """Flat indices into F (a in [-2I, 2I], b in [0, 2J]) and conjugation signs for pairs ab.
+
+    F(-q) = conj F(q) for real weights, so pairs with b < 0 read F(-a, -b) conjugated.
+    """
+    flip = ab[..., 1] < 0
+    a = np.where(flip, -ab[..., 0], ab[..., 0])
+    b = np.where(flip, -ab[..., 1], ab[..., 1])
+    return (a + 2 * i_max) * width + b, np.where(flip, -1.0, 1.0)
+
+
+@lru_cache(maxsize=8)
+def _ridge_solver(num_frequencies: int):
+    """Jitted ridge solve for the N-frequency lattice: (P, 4) rows u, v, z, w -> (2N,) weights.
+
+    The lattice's index tables are baked into the compiled function as constants.
+    """
+    n = num_frequencies
+    lattice = frequency_lattice(n)
+    i_max, j_max = int(np.abs(lattice[:, 0]).max()), int(lattice[:, 1].max())
+    width = 2 * j_max + 1
+    k = np.concatenate([lattice[:n], lattice[1:n + 1]])
+    diff_idx, diff_sign = _lattice_sum_index(k[:, None] - k[None, :], i_max, width)
+    sum_idx, _ = _lattice_sum_index(k[:, None] + k[None, :], i_max, width)
+    lin_idx, _ = _lattice_sum_index(k, i_max, width)
+    is_cos = np.arange(2 * n) < n
+    cc = is_cos[:, None] & is_cos[None, :]
+    ss = ~is_cos[:, None] & ~is_cos[None, :]
+
+    def powers(e: jax.Array, count: int) -> list:
+        out = [jnp.ones_like(e)]
+        for _ in range(count):
+            out.append(out[-1] * e)
+        return out
+
+    @jax.jit
+    def solve(data: jax.Array, dk: jax.Array, ridge: jax.Array) -> jax.Array:
+        u, v, z, w = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
+        xp = powers(jnp.exp(1j * dk * u), 2 * i_max)
+        x = jnp.stack([jnp.conj(p) for p in xp[:0:-1]] + xp, axis=1)
+        y = jnp.stack(powers(jnp.exp(1j * dk * v), 2 * j_max), axis=1)
+        # F[a, b] = sum_p w_p exp(i dk (a u_p + b v_p)), and the same weighted by z_p.
+        f = jnp.concatenate([w[:, None] * x, (w * z)[:, None] * x], axis=1).T @ y
+        f_w, f_z = f[:x.shape[1]].ravel(), f[x.shape[1]:].ravel()
+        f_diff = f_w[diff_idx]
+        f_diff = f_diff.real + 1j * diff_sign * f_diff.imag
+        f_sum = f_w[sum_idx]
+        # cos k.u cos l.u = (cos (k-l).u + cos (k+l).u) / 2; likewise sin sin and cos sin.
+        gram = 0.5 * jnp.where(cc, (f_diff + f_sum).real,
+                               jnp.where(ss, (f_diff - f_sum).real,
+                                         jnp.where(is_cos[:, None], (f_sum - f_diff).imag,
+                                                   (f_sum + f_diff).imag)))
+        rhs = jnp.where(is_cos, f_z[lin_idx].real, f_z[lin_idx].imag)
+        total = jnp.sum(w)
+        gram = gram / total + ridge * jnp.eye(2 * n)
+        return jsl.cho_solve(jsl.cho_factor(gram), rhs / total)
+
+    return solve
+
+
+def _prepared(points, center, radius, num_frequencies, bin_size, max_points):
+    local, c = _validated(points, center, radius)
+    return _binned(local, radius, bin_size, num_frequencies, max_points)[0], c
+
+
+def fit_ridge(points, center, radius: float = PATCH_RADIUS,
+              num_frequencies: int = DEFAULT_FREQUENCIES, ridge: float = DEFAULT_RIDGE,
+              max_points: int = DEFAULT_MAX_POINTS,
+              bin_size: float = DEFAULT_BIN_SIZE) -> FourierTerrain:
+    """Closed-form ridge fit of the Fourier model on a fixed frequency lattice.
+
+    Minimises mean_bins (f - z)^2 + ridge * (|a|^2 + |b|^2) in float64 by Cholesky of the
+    normal equations (their condition number reaches ~1e16 without the ridge term).
+
+    Args:
+        points: (M, 3) world x, y, z; non-finite rows are dropped, points outside the disc
+            of ``radius`` around ``center`` ignored.
+        center: world (x, y) of the patch centre, the model's local origin.
+        radius: patch radius in metres.
+        num_frequencies: N; the model has N cosine and N sine terms.
+        ridge: Tikhonov weight, relative to the mean squared residual in m^2.
+        max_points: bins kept (a fixed-seed random subset beyond it); the padded, static size of
+            the compiled solve.
+        bin_size: side of the square bins in metres.
+
+    Raises:
+        ValueError: for a malformed array or centre, or fewer than 2N occupied bins.
+    """
+    data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
+    lattice = frequency_lattice(num_frequencies)
+    dk = lattice_spacing(radius)
+    coef = _ridge_solver(num_frequencies)(jnp.asarray(data), dk, ridge)
+    n = num_frequencies
+    return FourierTerrain(cos_freqs=jnp.asarray(dk * lattice[:n], dtype=jnp.float64),
+                          a=coef[:n],
+                          sin_freqs=jnp.asarray(dk * lattice[1:n + 1], dtype=jnp.float64),
+                          b=coef[n:], center=jnp.asarray(c), radius=jnp.asarray(float(radius)))
+
+
+def _basis(u: jax.Array, v: jax.Array, cos_freqs: jax.Array,
+           sin_freqs: jax.Array) -> jax.Array:
+    """(P, 2N) design matrix of the cosine then sine terms at local (u, v)."""
+    pc = u[:, None] * cos_freqs[:, 0] + v[:, None] * cos_freqs[:, 1]
+    ps = u[:, None] * sin_freqs[:, 0] + v[:, None] * sin_freqs[:, 1]
+    return jnp.concatenate([jnp.cos(pc), jnp.sin(ps)], axis=1)
+
+
+@jax.jit
+def _weights_for(data: jax.Array, cos_freqs: jax.Array, sin_freqs: jax.Array,
+                 ridge: jax.Array) -> jax.Array:
+    """Ridge-optimal weights (2N,) for arbitrary fixed frequencies (dense normal equations)."""
+    w = data[:, 3]
+    basis = _basis(data[:, 0], data[:, 1], cos_freqs, sin_freqs)
+    gram = (basis * w[:, None]).T @ basis / jnp.sum(w)
+    rhs = basis.T @ (w * data[:, 2]) / jnp.sum(w)
+    return jsl.cho_solve(jsl.cho_factor(gram + ridge * jnp.eye(gram.shape[0])), rhs)
+
+
+def _loss(params: tuple, data: jax.Array) -> jax.Array:
+    """Weighted mean squared residual of the model (cos_freqs, a, sin_freqs, b) at the bins."""
+    cos_freqs, a, sin_freqs, b = params
+    pred = _basis(data[:, 0], data[:, 1], cos_freqs, sin_freqs) @ jnp.concatenate([a, b])
+    w = data[:, 3]
+    return jnp.sum(w * (pred - data[:, 2]) ** 2) / jnp.sum(w)
+
+
+@partial(jax.jit, static_argnames=('steps',))
+def _adam(params: tuple, data: jax.Array, steps: int,
+          learning_rate: jax.Array) -> tuple[tuple, jax.Array, jax.Array]:
+    """Adam with cosine-decayed step; returns the best iterate, its loss and the first loss."""
+    schedule = optax.cosine_decay_schedule(learning_rate, steps, alpha=0.01)
+    opt = optax.adam(schedule)
+    grad_fn = jax.value_and_grad(_loss)
+
+    def step(carry, _):
+        p, state, best_p, best_l = carry
+        loss, g = grad_fn(p, data)
+        better = loss < best_l
+        best_p = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), p, best_p)
+        best_l = jnp.where(better, loss, best_l)
+        updates, state = opt.update(g, state, p)
+        return (optax.apply_updates(p, updates), state, best_p, best_l), loss
+
+    init_loss = _loss(params, data)
+    carry = (params, opt.init(params), params, init_loss)
+    (last, _, best_p, best_l), _ = jax.lax.scan(step, carry, None, length=steps)
+    last_loss = _loss(last, data)
+    better = last_loss < best_l
+    best_p = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), last, best_p)
+    return best_p, jnp.minimum(last_loss, best_l), init_loss
+
+
+def fit_gradient_descent(points, center, radius: float = PATCH_RADIUS,
+                         num_frequencies: int = DEFAULT_FREQUENCIES,
+                         init: Optional[FourierTerrain] = None, steps: int = 500,
+                         learning_rate: float = 1e-3, max_points: int = 4096,
+                         bin_size: float = DEFAULT_BIN_SIZE,
+                         ridge: float = DEFAULT_RIDGE) -> FourierTerrain:
+    """Fit by the paper's method: Adam on all frequencies and weights of the least squares.
+
+    The loss is the mean squared residual over the binned points (as :func:`fit_ridge`). The
+    step size decays from ``learning_rate`` by a cosine schedule to 1 % of it, and the best
+    iterate seen is returned, so the result is never worse than the start on this data.
+
+    Start: ``init`` as given when its centre equals ``center``. A fit from another centre (the
+    last planning cycle's) keeps its frequencies, and its weights are re-solved in closed form in
+    the new frame: the paper's form has independent cosine and sine frequencies, so a shifted
+    phase cos(k.u + phi) is not representable exactly, but the terrain's wavevectors carry over.
+    Without ``init``: the lattice of :func:`fit_ridge` with all weights zero except the mean
+    (a cold start, the paper's setting with no previous fit).
+
+    Raises:
+        ValueError: as :func:`fit_ridge`, or for an ``init`` with another N.
+    """
+    data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
+    data = jnp.asarray(data)
+    if init is None:
+        lattice = frequency_lattice(num_frequencies)
+        dk = lattice_spacing(radius)
+        mean = float(np.sum(data[:, 2] * data[:, 3]) / np.sum(data[:, 3]))
+        params = (jnp.asarray(dk * lattice[:num_frequencies]),
+                  jnp.zeros(num_frequencies).at[0].set(mean),
+                  jnp.asarray(dk * lattice[1:num_frequencies + 1]),
+                  jnp.zeros(num_frequencies))
+    else:
+        if init.num_frequencies != num_frequencies:
+            raise ValueError(f'init has {init.num_frequencies} frequencies, expected '
+                             f'{num_frequencies}')
+        params = (jnp.asarray(init.cos_freqs, jnp.float64), jnp.asarray(init.a, jnp.float64),
+                  jnp.asarray(init.sin_freqs, jnp.float64), jnp.asarray(init.b, jnp.float64))
+        if not np.allclose(np.asarray(init.center), c, rtol=0.0, atol=1e-9):
+            coef = _weights_for(data, params[0], params[2], ridge)
+            params = (params[0], coef[:num_frequencies], params[2], coef[num_frequencies:])
+    best, _, _ = _adam(params, data, steps, learning_rate)
+    return FourierTerrain(cos_freqs=best[0], a=best[1], sin_freqs=best[2], b=best[3],
+                          center=jnp.asarray(c), radius=jnp.asarray(float(radius)))
+
+
+def fit_quality(terrain: FourierTerrain, points) -> dict:
+    """Held-out error of a fit: RMSE and max |error| in metres over the finite points in its disc.
+
+    Returns:
+        dict with ``rmse_m``, ``max_abs_m`` and ``num_points`` (the points evaluated).
+
+    Raises:
+        ValueError: for a malformed array or no finite point inside the disc.
+    """
+    local, c = _validated(points, np.asarray(terrain.center), float(terrain.radius))
+    if local.shape[0] == 0:
+        raise ValueError('no finite point lies inside the terrain patch')
+    err = np.asarray(height(terrain, local[:, 0] + c[0], local[:, 1] + c[1])) - local[:, 2]
+    return {'rmse_m': float(np.sqrt(np.mean(err ** 2))), 'max_abs_m': float(np.abs(err).max()),
+            'num_points': int(local.shape[0])}
+
+
+def synthetic_cloud(num_points: int, center=(0.0, 0.0), radius: float = PATCH_RADIUS,
+                    seed: int = 0) -> np.ndarray:
+    """LiDAR-like (M, 3) cloud over smooth hills: ring density ~ 1/range, 2 cm height noise."""
+    rng = np.random.default_rng(seed)
+    r = rng.uniform(0.5, radius, num_points)
+    phi = rng.uniform(-np.pi, np.pi, num_points)
+    x, y = center[0] + r * np.cos(phi), center[1] + r * np.sin(phi)
+    z = np.zeros(num_points)
+    for _ in range(8):
+        cx, cy = center + rng.uniform(-radius, radius, 2)
+        s = rng.uniform(1.0, 3.0)
+        z += rng.normal(0.0, 0.4) * np.exp(-((x - cx) ** 2 + (y - cy) ** 2) / (2 * s * s))
+    return np.column_stack([x, y, z + rng.normal(0.0, 0.02, num_points)])
+
+
+def bench_terrain_fit(num_points: int = 20000, repeats: int = 20,
+                      num_frequencies: int = DEFAULT_FREQUENCIES) -> dict:
+    """Time :func:`fit_ridge` end to end on a LiDAR-like cloud (binning included).
+
+    Returns:
+        dict with ``terrain_fit_ms`` (median after compilation), ``terrain_fit_compile_ms``
+        (the first call) and ``terrain_fit_points``.
+    """
+    cloud = synthetic_cloud(num_points)
+    center = (0.0, 0.0)
+
+    def once() -> float:
+        start = time.perf_counter()
+        jax.block_until_ready(fit_ridge(cloud, center, num_frequencies=num_frequencies).a)
+        return 1e3 * (time.perf_counter() - start)
+
+    compile_ms = once()
+    times = [once() for _ in range(repeats)]
+    return {'terrain_fit_ms': float(np.median(times)), 'terrain_fit_compile_ms': compile_ms,
+            'terrain_fit_points': num_points}
