@@ -1,5 +1,4 @@
-"""
-One planning query: the odometry state, the goal and the box the positions must stay in.
+"""One planning query: the odometry state, the goal and the box the positions must stay in.
 
 The paper bounds x_k and y_k by an axis-aligned box; the terrain model is only fitted over a
 circular patch (7 m radius) around the robot, so ``patch_bounds`` gives the box inscribed in
@@ -43,22 +42,19 @@ def _fmt(xy: Pair) -> str:
 
 @dataclass(frozen=True)
 class PlanningProblem:
-    """
-    Validated planning query in the odom frame; metres, m/s and m/s^2.
+    """Validated planning query in the odom frame; metres, m/s and m/s^2.
 
     Every field is stored as a tuple of two floats, so problems are immutable and hashable.
     Construction raises PlanningError unless all values are finite, the bounds are a
     non-empty box and both the start and the goal lie inside it (bounds inclusive).
 
-    Attributes
-    ----------
-    start_pos, start_vel, start_acc
-        odometry state at t = 0 (the trajectory's start boundary conditions).
-    goal_pos
-        where the trajectory ends, at rest.
-    lower_xy, upper_xy
-        box bounding every sampled position, e.g. from ``patch_bounds``.
-
+    Attributes:
+        start_pos: odometry position at t = 0, a start boundary condition.
+        start_vel: odometry velocity at t = 0.
+        start_acc: odometry acceleration at t = 0.
+        goal_pos: where the trajectory ends, at rest.
+        lower_xy: lower corner of the box bounding every sampled position.
+        upper_xy: upper corner of that box (see ``patch_bounds``).
     """
 
     start_pos: Pair
@@ -102,8 +98,7 @@ class PlanningProblem:
 
 def patch_bounds(center_xy: ArrayLike, radius: float = PATCH_RADIUS,
                  margin: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
-    """
-    Axis-aligned box (lower_xy, upper_xy) inscribed in the circular terrain patch.
+    """Axis-aligned box (lower_xy, upper_xy) inscribed in the circular terrain patch.
 
     ``margin`` is a clearance from the circle's edge (e.g. the vehicle's footprint radius):
     the box is inscribed in the circle of radius ``radius - margin``, half side

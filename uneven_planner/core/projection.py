@@ -1,5 +1,4 @@
-"""
-Projection QP of the paper's projected gradient descent.
+"""Projection QP of the paper's projected gradient descent.
 
 xi = argmin 1/2 |xi - xi_bar|^2 s.t. A_eq xi = b_eq, A xi <= b: the Euclidean projection of a
 gradient step xi_bar onto the boundary conditions and the position bounds. Two solvers:
@@ -26,8 +25,7 @@ class ProjectionError(RuntimeError):
 
 def project_qpsolvers(xi_bar: jax.Array, A_eq: jax.Array, b_eq: jax.Array, A: jax.Array,
                       b: jax.Array, eps: float = 1e-9) -> np.ndarray:
-    """
-    Project xi_bar onto {A_eq xi = b_eq, A xi <= b} with OSQP through qpsolvers.
+    """Project xi_bar onto {A_eq xi = b_eq, A xi <= b} with OSQP through qpsolvers.
 
     A fresh solve per call with tolerances ``eps`` (absolute and relative) and polishing, as a
     reference; raises ProjectionError if OSQP reports anything but solved.
@@ -48,8 +46,7 @@ def project_qpsolvers(xi_bar: jax.Array, A_eq: jax.Array, b_eq: jax.Array, A: ja
 
 
 class Projector:
-    """
-    OSQP set up once for a basis; each ``project`` call changes only q, l and u.
+    """OSQP set up once for a basis; each ``project`` call changes only q, l and u.
 
     The constraints are [A_eq; W_x; W_y] xi in [l, u]: the 12 boundary rows with l = u = b_eq,
     then the sampled positions x_k, y_k with l = lower, u = upper. This is the same feasible
@@ -84,8 +81,7 @@ class Projector:
 
     def project(self, xi_bar: jax.Array, b_eq: jax.Array, lower_xy: jax.Array,
                 upper_xy: jax.Array) -> np.ndarray:
-        """
-        Project xi_bar (22,) onto A_eq xi = b_eq and lower <= x_k, y_k <= upper.
+        """Project xi_bar (22,) onto A_eq xi = b_eq and lower <= x_k, y_k <= upper.
 
         ``b_eq`` is the second output of ``boundary_constraints``. Raises ProjectionError if
         the problem is infeasible (e.g. the start or goal outside the bounds) or OSQP fails.

@@ -1,5 +1,4 @@
-"""
-Polynomial trajectory of the paper (x_k, y_k) = (W c_x, W c_y), in a Bernstein basis.
+"""Polynomial trajectory of the paper (x_k, y_k) = (W c_x, W c_y), in a Bernstein basis.
 
 Each axis is a polynomial of degree ``order`` (10 in the paper, 11 coefficients), sampled at
 ``num_steps`` instants t_k = k dt, k = 0 .. num_steps - 1 (100 steps of 0.2 s by default).
@@ -29,26 +28,16 @@ from scipy.special import comb
 @jax.tree_util.register_dataclass
 @dataclass(frozen=True)
 class TrajectoryBasis:
-    """
-    Sampled Bernstein basis and its time derivatives; a JAX pytree with static sizes.
+    """Sampled Bernstein basis and its time derivatives; a JAX pytree with static sizes.
 
-    Attributes
-    ----------
-    W
-        (num_steps, order + 1) positions, p_k = W c.
-    Wd
-        (num_steps, order + 1) velocities in m/s, v_k = Wd c.
-    Wdd
-        (num_steps, order + 1) accelerations in m/s^2, a_k = Wdd c.
-    times
-        (num_steps,) sample times t_k = k dt in seconds, from 0 to ``duration``.
-    num_steps
-        number of samples K (static).
-    dt
-        sampling time in seconds (static).
-    order
-        polynomial degree n per axis (static).
-
+    Attributes:
+        W: (num_steps, order + 1) positions, p_k = W c.
+        Wd: (num_steps, order + 1) velocities in m/s, v_k = Wd c.
+        Wdd: (num_steps, order + 1) accelerations in m/s^2, a_k = Wdd c.
+        times: (num_steps,) sample times t_k = k dt in seconds, from 0 to ``duration``.
+        num_steps: number of samples K (static).
+        dt: sampling time in seconds (static).
+        order: polynomial degree n per axis (static).
     """
 
     W: jax.Array
@@ -123,8 +112,7 @@ def evaluate(basis: TrajectoryBasis,
 
 
 def heading(vel: jax.Array) -> jax.Array:
-    """
-    Heading alpha_k = atan2(vy_k, vx_k) in (-pi, pi], shape (..., K), from (..., K, 2).
+    """Heading alpha_k = atan2(vy_k, vx_k) in (-pi, pi], shape (..., K), from (..., K, 2).
 
     Ill-defined where the speed is ~0: at a start or goal at rest the velocity is solver noise
     (~1e-7 m/s after the projection) and its direction, and gradient, are arbitrary. Use
@@ -135,8 +123,7 @@ def heading(vel: jax.Array) -> jax.Array:
 
 def robust_heading(vel: jax.Array, min_speed: float = 1e-2,
                    fallback: float = 0.0) -> jax.Array:
-    """
-    Heading with at-rest samples carrying the nearest moving sample's heading, (K,).
+    """Heading with at-rest samples carrying the nearest moving sample's heading, (K,).
 
     Samples slower than ``min_speed`` (m/s) take the heading of the nearest sample that is
     at least that fast, so the yaw at a start or goal at rest is the direction the path
@@ -161,8 +148,7 @@ def robust_heading(vel: jax.Array, min_speed: float = 1e-2,
 def boundary_constraints(basis: TrajectoryBasis, start_pos: jax.Array, start_vel: jax.Array,
                          start_acc: jax.Array,
                          goal_pos: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """
-    Equalities A_eq xi = b_eq, (12, 22) and (12,): start state, goal at rest.
+    """Equalities A_eq xi = b_eq, (12, 22) and (12,): start state, goal at rest.
 
     Rows 0-5 constrain x, rows 6-11 y, each in the order start position, velocity,
     acceleration (the odometry state at t = 0), goal position, velocity = 0,
@@ -180,8 +166,7 @@ def boundary_constraints(basis: TrajectoryBasis, start_pos: jax.Array, start_vel
 
 def bound_constraints(basis: TrajectoryBasis, lower_xy: jax.Array,
                       upper_xy: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """
-    Inequalities A xi <= b, (4K, 22) and (4K,): lower <= x_k, y_k <= upper at every sample.
+    """Inequalities A xi <= b, (4K, 22) and (4K,): lower <= x_k, y_k <= upper at every sample.
 
     Row blocks of K: x_k <= upper_x, -x_k <= -lower_x, y_k <= upper_y, -y_k <= -lower_y.
     """
@@ -197,8 +182,7 @@ def bound_constraints(basis: TrajectoryBasis, lower_xy: jax.Array,
 
 def initial_guess(basis: TrajectoryBasis, start_pos: jax.Array, start_vel: jax.Array,
                   start_acc: jax.Array, goal_pos: jax.Array) -> jax.Array:
-    """
-    Minimum-acceleration xi (22,) meeting the boundary conditions; a straight line from rest.
+    """Minimum-acceleration xi (22,) meeting the boundary conditions; a straight line from rest.
 
     Minimises sum_k |a_k|^2 subject to ``boundary_constraints`` in closed form (the KKT system
     of the equality-constrained least squares, per axis). The position bounds are not imposed:
@@ -227,8 +211,7 @@ def initial_guess(basis: TrajectoryBasis, start_pos: jax.Array, start_vel: jax.A
 
 def kinematic_cost(basis: TrajectoryBasis, xi: jax.Array, eps: float = 1e-3,
                    w_acc: float = 1.0, w_curv: float = 1.0) -> jax.Array:
-    """
-    Paper's c_r = sum_k w_acc (ax^2 + ay^2) + w_curv kappa_k^2, for xi of shape (..., 22).
+    """Paper's c_r = sum_k w_acc (ax^2 + ay^2) + w_curv kappa_k^2, for xi of shape (..., 22).
 
     kappa = (vx ay - vy ax) / (vx^2 + vy^2 + eps)^(3/2) is the curvature (1/m), regularised
     by eps (m^2/s^2) where the vehicle is at rest; squared as in DESIGN.md (the paper prints
@@ -242,8 +225,7 @@ def kinematic_cost(basis: TrajectoryBasis, xi: jax.Array, eps: float = 1e-3,
 
 def controls(basis: TrajectoryBasis, xi: jax.Array,
              eps: float = 1e-6) -> tuple[jax.Array, jax.Array]:
-    """
-    Flat outputs to controls: speed |v| (m/s) and yaw rate (rad/s), each (..., K).
+    """Flat outputs to controls: speed |v| (m/s) and yaw rate (rad/s), each (..., K).
 
     yaw_rate = (vx ay - vy ax) / (vx^2 + vy^2 + eps): exact to 1% above 10 sqrt(eps) m/s
     (1 cm/s by default) and going smoothly to 0 at rest instead of dividing noise by noise.
