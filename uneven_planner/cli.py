@@ -1,0 +1,160 @@
+"""The ``uneven-planner`` command: pose prediction, validation, planning, simulation, benchmarks.
+
+Every error a user can cause ends in a one-line message on stderr and exit status 2; heavy
+modules are imported inside the sub-commands so ``--help`` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from typing import Callable, Sequence
+
+from uneven_planner.errors import UserError
+
+EXIT_USER_ERROR = 2
+
+
+class _Parser(argparse.ArgumentParser):
+    """ArgumentParser whose errors are one line (no usage dump) and raise UserError."""
+
+    def error(self, message: str) -> None:
+        raise UserError(f'{message} (see {self.prog} --help)')
+
+
+def parse_xy(text: str) -> tuple[float, float]:
+    """Parse 'X,Y' into two finite floats."""
+    return tuple(_parse_floats(text, 2, 'X,Y'))  # type: ignore[return-value]
+
+
+def parse_xyyaw(text: str) -> tuple[float, float, float]:
+    """Parse 'X,Y,YAW' (metres, metres, radians) into three finite floats."""
+    return tuple(_parse_floats(text, 3, 'X,Y,YAW'))  # type: ignore[return-value]
+
+
+def _parse_floats(text: str, count: int, shape: str) -> list[float]:
+    import math
+    parts = text.split(',')
+    try:
+        values = [float(p) for p in parts]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'expected {shape}, got {text!r}') from None
+    if len(values) != count or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f'expected {shape} with finite numbers, got {text!r}')
+    return values
+
+
+def write_json(path: str, payload: dict) -> None:
+    """Write a JSON result, creating the parent folder; a clear error if it cannot."""
+    folder = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(folder, exist_ok=True)
+        with open(path, 'w', encoding='utf-8') as handle:
+            json.dump(payload, handle, indent=2, allow_nan=False)
+            handle.write('\n')
+    except OSError as exc:
+        raise UserError(f'cannot write {path}: {exc.strerror}') from None
+
+
+def _cmd_make_terrain(args: argparse.Namespace) -> None:
+    from uneven_planner.core.terrain_file import save_terrain
+    from uneven_planner.sim.terrains import make_terrain, max_slope_deg
+    grid = make_terrain(args.kind, seed=args.seed, size=args.size, resolution=args.resolution)
+    save_terrain(args.out, grid)
+    ny, nx = grid.heights.shape
+    print(f'wrote {args.out}: {args.kind} seed {args.seed}, {nx}x{ny} cells of '
+          f'{grid.resolution:g} m, max slope {max_slope_deg(grid):.1f} deg')
+
+
+def _cmd_predict_pose(args: argparse.Namespace) -> None:
+    from uneven_planner.pose_io import predict_pose_file
+    result = predict_pose_file(args.terrain, args.poses, center=args.center, model=args.model)
+    write_json(args.out, result)
+    print(f'wrote {args.out}: {len(result["poses"])} poses')
+
+
+def _models(chosen: list[str] | None) -> tuple[str, ...]:
+    from uneven_planner.core.pose import DEFAULT_MODEL, MODELS
+    if not chosen:
+        return (DEFAULT_MODEL,)
+    if 'all' in chosen:
+        return (DEFAULT_MODEL,) + tuple(m for m in MODELS if m != DEFAULT_MODEL)
+    return tuple(dict.fromkeys(chosen))
+
+
+def _cmd_validate_pose(args: argparse.Namespace) -> None:
+    from uneven_planner.core.terrain_file import load_terrain
+    from uneven_planner.experiments.pose_validation import plot_errors, validate_pose
+    grid = load_terrain(args.terrain)
+    result = validate_pose(grid, samples=args.samples, seed=args.seed,
+                           models=_models(args.model))
+    result['terrain'] = args.terrain
+    write_json(args.out, result)
+    if args.plot:
+        plot_errors({args.terrain: result}, args.plot)
+    print(f'wrote {args.out}: {args.samples} samples on {args.terrain}')
+    for model, summary in result['models'].items():
+        print('  ' + model.ljust(8) + '  '.join(
+            f'{key} median {s["median"]:.3f} p95 {s["p95"]:.3f} max {s["max"]:.3f}'
+            for key, s in summary.items()))
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of every sub-command (also used to document the CLI)."""
+    from uneven_planner.core.pose import DEFAULT_MODEL, MODELS
+    from uneven_planner.sim.terrains import KINDS
+    parser = _Parser(prog='uneven-planner', description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
+    sub.required = True
+
+    p = sub.add_parser('make-terrain', help='write a generated terrain file (.npz)')
+    p.add_argument('--kind', required=True, choices=KINDS)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--size', type=float, default=30.0, help='side length in metres')
+    p.add_argument('--resolution', type=float, default=0.1, help='metres per cell')
+    p.add_argument('--out', required=True, metavar='FILE.npz')
+    p.set_defaults(func=_cmd_make_terrain)
+
+    p = sub.add_parser('predict-pose', help='predict z, roll, pitch for planar poses')
+    p.add_argument('--terrain', required=True, metavar='FILE.npz')
+    p.add_argument('--poses', required=True, metavar='FILE.csv', help='header x,y,yaw')
+    p.add_argument('--center', type=parse_xy, default=None, metavar='X,Y',
+                   help='patch centre (default: the mean of the queried x, y)')
+    p.add_argument('--model', choices=MODELS, default=DEFAULT_MODEL)
+    p.add_argument('--out', required=True, metavar='RESULT.json')
+    p.set_defaults(func=_cmd_predict_pose)
+
+    p = sub.add_parser('validate-pose', help='compare the pose predictor with the PyBullet Husky')
+    p.add_argument('--terrain', required=True, metavar='FILE.npz')
+    p.add_argument('--samples', type=int, default=50)
+    p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--model', action='append', choices=MODELS + ('all',), default=None,
+                   help='model(s) to compare (repeatable, or all; default: %s)' % DEFAULT_MODEL)
+    p.add_argument('--out', required=True, metavar='RESULT.json')
+    p.add_argument('--plot', default=None, metavar='RESULT.png', help='error box plots')
+    p.set_defaults(func=_cmd_validate_pose)
+    return parser
+
+
+USER_ERRORS: tuple[type[BaseException], ...] = (UserError,)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; returns the exit status (0, or 2 for a user error)."""
+    try:
+        args = build_parser().parse_args(argv)
+        func: Callable[[argparse.Namespace], None] = args.func
+        func(args)
+    except USER_ERRORS as exc:
+        print(f'uneven-planner: error: {exc}', file=sys.stderr)
+        return EXIT_USER_ERROR
+    except KeyboardInterrupt:
+        print('uneven-planner: interrupted', file=sys.stderr)
+        return 130
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
