@@ -72,8 +72,7 @@ def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time) -> PointCloud2:
 
 @dataclass(frozen=True)
 class OdomState:
-    """
-    An Odometry message as plain numbers: the base pose in the odom frame and its velocity.
+    """An Odometry message as plain numbers: the base pose in the odom frame and its velocity.
 
     Attributes
     ----------

@@ -1,0 +1,45 @@
+"""Bring up the PyBullet Husky sim and the planner, parameters from the package's YAML files.
+
+    ros2 launch uneven_planner uneven_planner.launch.py [terrain_file:=FILE]
+        [sim_params:=FILE] [planner_params:=FILE]
+
+The sim runs on the wall clock and publishes ``/clock``; the planner runs on sim time.
+"""
+
+import os
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument
+from launch.conditions import IfCondition, UnlessCondition
+from launch.substitutions import EqualsSubstitution, LaunchConfiguration
+from launch_ros.actions import Node
+
+PACKAGE = 'uneven_planner'
+
+
+def generate_launch_description() -> LaunchDescription:
+    """Return the launch description: husky_sim_node and planner_node (use_sim_time)."""
+    config = os.path.join(get_package_share_directory(PACKAGE), 'config')
+    sim_params = LaunchConfiguration('sim_params')
+    terrain_file = LaunchConfiguration('terrain_file')
+    no_terrain_override = EqualsSubstitution(terrain_file, '')
+
+    def sim_node(condition, overrides):
+        return Node(package=PACKAGE, executable='husky_sim_node', name='husky_sim_node',
+                    output='screen', parameters=[sim_params] + overrides, condition=condition)
+
+    return LaunchDescription([
+        DeclareLaunchArgument('sim_params', default_value=os.path.join(config, 'sim.yaml'),
+                              description='husky_sim_node parameter file'),
+        DeclareLaunchArgument('planner_params',
+                              default_value=os.path.join(config, 'planner.yaml'),
+                              description='planner_node parameter file'),
+        DeclareLaunchArgument('terrain_file', default_value='',
+                              description='terrain .npz for the sim; empty: the one in '
+                                          'sim_params (itself empty: the bundled default)'),
+        sim_node(IfCondition(no_terrain_override), []),
+        sim_node(UnlessCondition(no_terrain_override), [{'terrain_file': terrain_file}]),
+        Node(package=PACKAGE, executable='planner_node', name='planner_node', output='screen',
+             parameters=[LaunchConfiguration('planner_params'), {'use_sim_time': True}]),
+    ])
