@@ -378,3 +378,5 @@ def test_sim_yaml_sets_every_parameter_to_its_default():
     assert set(params) == set(specs)
     for name, default in specs.items():
         assert params[name] == default and type(params[name]) is type(default), name
+        if isinstance(default, list):  # a double array must not be written as integers
+            assert all(type(v) is float for v in params[name]), name

@@ -288,6 +288,11 @@ class HuskySimNode(Node):
             self._scan_ms_mean = float(np.mean(self._scan_ms)) if self._scan_ms else math.nan
             self._scan_ms = []
             self._rtf_mark = (wall, self.world.time)
+            if self._achieved_rtf < 0.8 * self._rtf:
+                self.get_logger().warning(
+                    f'sim runs at {self._achieved_rtf:.2f} x real time (requested '
+                    f'{self._rtf:.2f}): the CPU cannot keep up; try fewer lidar_azimuth_steps',
+                    throttle_duration_sec=30.0)
         if wall >= self._next_status:
             self._publish_status()
 
