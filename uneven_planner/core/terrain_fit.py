@@ -5,9 +5,10 @@ Two fitters, both returning a :class:`FourierTerrain` in the patch's local frame
 - :func:`fit_ridge` (default): fixed low-wavenumber frequencies on a lattice, closed-form ridge
   least squares in float64. Because every wavevector sits on a lattice of spacing ``dk``, every
   entry of the normal equations is a sum of ``w_p exp(i q . u_p)`` for a lattice ``q``; those sums
-  factor as ``X^T diag(w) Y`` with ``X = exp(i dk a u)``, ``Y = exp(i dk b v)``, so the
-  (2N x 2N) Gram matrix costs ~(4I+1)(3J+1) ~ 1.3k complex products per point instead of
-  (2N)^2 = 40k. The result is exact, not an approximation.
+  factor as ``X^T diag(w) Y`` with ``X = exp(i dk a u)``, ``Y = exp(i dk b v)`` (powers of one
+  complex exponential per point), so the (2N x 2N) Gram matrix costs (4I+1)(2J+1) = 561 complex
+  products per point for N = 100 instead of (2N)^2 = 40k, and no per-frequency sine or cosine.
+  The result is exact, not an approximation.
 - :func:`fit_gradient_descent`: the paper's method, Adam on all frequencies and weights of the
   least-squares loss, warm started from a previous fit.
 
@@ -123,9 +124,9 @@ def _lattice_sum_index(ab: np.ndarray, i_max: int, width: int) -> tuple[np.ndarr
 
 @lru_cache(maxsize=8)
 def _ridge_solver(num_frequencies: int):
-    """Jitted ridge solve for the N-frequency lattice: (P, 4) rows u, v, z, w -> (2N,) weights.
+    """Jitted ridge solve: (P, 4) rows u, v, z, w, dk, ridge -> (cos_freqs, a, sin_freqs, b).
 
-    The lattice's index tables are baked into the compiled function as constants.
+    The N-frequency lattice's index tables are baked into the compiled function as constants.
     """
     n = num_frequencies
     lattice = frequency_lattice(n)
@@ -165,7 +166,8 @@ def _ridge_solver(num_frequencies: int):
         rhs = jnp.where(is_cos, f_z[lin_idx].real, f_z[lin_idx].imag)
         total = jnp.sum(w)
         gram = gram / total + ridge * jnp.eye(2 * n)
-        return jsl.cho_solve(jsl.cho_factor(gram), rhs / total)
+        coef = jsl.cho_solve(jsl.cho_factor(gram), rhs / total)
+        return dk * lattice[:n], coef[:n], dk * lattice[1:n + 1], coef[n:]
 
     return solve
 
@@ -199,14 +201,10 @@ def fit_ridge(points, center, radius: float = PATCH_RADIUS,
         ValueError: for a malformed array or centre, or fewer than 2N occupied bins.
     """
     data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
-    lattice = frequency_lattice(num_frequencies)
-    dk = lattice_spacing(radius)
-    coef = _ridge_solver(num_frequencies)(jnp.asarray(data), dk, ridge)
-    n = num_frequencies
-    return FourierTerrain(cos_freqs=jnp.asarray(dk * lattice[:n], dtype=jnp.float64),
-                          a=coef[:n],
-                          sin_freqs=jnp.asarray(dk * lattice[1:n + 1], dtype=jnp.float64),
-                          b=coef[n:], center=jnp.asarray(c), radius=jnp.asarray(float(radius)))
+    cos_freqs, a, sin_freqs, b = _ridge_solver(num_frequencies)(
+        data, lattice_spacing(radius), ridge)
+    return FourierTerrain(cos_freqs=cos_freqs, a=a, sin_freqs=sin_freqs, b=b,
+                          center=jnp.asarray(c), radius=jnp.asarray(float(radius)))
 
 
 def _basis(u: jax.Array, v: jax.Array, cos_freqs: jax.Array,
@@ -237,35 +235,32 @@ def _loss(params: tuple, data: jax.Array) -> jax.Array:
 
 
 @partial(jax.jit, static_argnames=('steps',))
-def _adam(params: tuple, data: jax.Array, steps: int,
-          learning_rate: jax.Array) -> tuple[tuple, jax.Array, jax.Array]:
-    """Adam with cosine-decayed step; returns the best iterate, its loss and the first loss."""
-    schedule = optax.cosine_decay_schedule(learning_rate, steps, alpha=0.01)
-    opt = optax.adam(schedule)
+def _adam(params: tuple, data: jax.Array, steps: int, learning_rate: jax.Array) -> tuple:
+    """Adam with a cosine-decayed step; returns the iterate of lowest loss (the start included)."""
+    opt = optax.adam(optax.cosine_decay_schedule(learning_rate, steps, alpha=0.01))
     grad_fn = jax.value_and_grad(_loss)
 
-    def step(carry, _):
-        p, state, best_p, best_l = carry
-        loss, g = grad_fn(p, data)
+    def keep_better(loss, p, best_l, best_p):
         better = loss < best_l
-        best_p = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), p, best_p)
-        best_l = jnp.where(better, loss, best_l)
-        updates, state = opt.update(g, state, p)
-        return (optax.apply_updates(p, updates), state, best_p, best_l), loss
+        return (jnp.where(better, loss, best_l),
+                jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), p, best_p))
 
-    init_loss = _loss(params, data)
-    carry = (params, opt.init(params), params, init_loss)
-    (last, _, best_p, best_l), _ = jax.lax.scan(step, carry, None, length=steps)
-    last_loss = _loss(last, data)
-    better = last_loss < best_l
-    best_p = jax.tree_util.tree_map(lambda new, old: jnp.where(better, new, old), last, best_p)
-    return best_p, jnp.minimum(last_loss, best_l), init_loss
+    def step(carry, _):
+        p, state, best_l, best_p = carry
+        loss, g = grad_fn(p, data)
+        best_l, best_p = keep_better(loss, p, best_l, best_p)
+        updates, state = opt.update(g, state, p)
+        return (optax.apply_updates(p, updates), state, best_l, best_p), None
+
+    carry = (params, opt.init(params), jnp.asarray(jnp.inf), params)
+    (last, _, best_l, best_p), _ = jax.lax.scan(step, carry, None, length=steps)
+    return keep_better(_loss(last, data), last, best_l, best_p)[1]
 
 
 def fit_gradient_descent(points, center, radius: float = PATCH_RADIUS,
                          num_frequencies: int = DEFAULT_FREQUENCIES,
-                         init: Optional[FourierTerrain] = None, steps: int = 500,
-                         learning_rate: float = 1e-3, max_points: int = 4096,
+                         init: Optional[FourierTerrain] = None, steps: int = 300,
+                         learning_rate: float = 3e-3, max_points: int = 4096,
                          bin_size: float = DEFAULT_BIN_SIZE,
                          ridge: float = DEFAULT_RIDGE) -> FourierTerrain:
     """Fit by the paper's method: Adam on all frequencies and weights of the least squares.
@@ -281,11 +276,17 @@ def fit_gradient_descent(points, center, radius: float = PATCH_RADIUS,
     Without ``init``: the lattice of :func:`fit_ridge` with all weights zero except the mean
     (a cold start, the paper's setting with no previous fit).
 
+    What it reaches (N = 100, 7 m patch, 20k points, held-out RMSE, defaults): cold, 2.4 mm on
+    smooth hills where the ridge fit has 0.04 mm, and 8.4 mm against 7.4 mm on rough terrain
+    (bumps of 0.4-1 m width); warm from the ridge fit it keeps 0.04 mm and reaches 7.1 mm.
+    300 steps on 4096 bins take 10-40 s on a shared 2-core CPU, against ~20 ms for the ridge fit.
+
     Raises:
         ValueError: as :func:`fit_ridge`, or for an ``init`` with another N.
     """
+    if steps < 0:
+        raise ValueError(f'steps must be non-negative, got {steps}')
     data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
-    data = jnp.asarray(data)
     if init is None:
         lattice = frequency_lattice(num_frequencies)
         dk = lattice_spacing(radius)
@@ -301,9 +302,9 @@ def fit_gradient_descent(points, center, radius: float = PATCH_RADIUS,
         params = (jnp.asarray(init.cos_freqs, jnp.float64), jnp.asarray(init.a, jnp.float64),
                   jnp.asarray(init.sin_freqs, jnp.float64), jnp.asarray(init.b, jnp.float64))
         if not np.allclose(np.asarray(init.center), c, rtol=0.0, atol=1e-9):
-            coef = _weights_for(data, params[0], params[2], ridge)
+            coef = _weights_for(jnp.asarray(data), params[0], params[2], ridge)
             params = (params[0], coef[:num_frequencies], params[2], coef[num_frequencies:])
-    best, _, _ = _adam(params, data, steps, learning_rate)
+    best = _adam(params, jnp.asarray(data), steps, learning_rate)
     return FourierTerrain(cos_freqs=best[0], a=best[1], sin_freqs=best[2], b=best[3],
                           center=jnp.asarray(c), radius=jnp.asarray(float(radius)))
 
