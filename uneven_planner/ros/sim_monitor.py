@@ -1,0 +1,199 @@
+"""The watching node of ``uneven-planner sim``: records topics, sends the goal, tracks outcome."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+import rclpy
+from rclpy.node import Node
+from rclpy.qos import qos_profile_sensor_data, QoSProfile
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import PointCloud2
+
+from uneven_planner.nav.stats import RateMeter
+from uneven_planner.ros.conversions import odometry_to_state, stamp_to_sec
+
+MAX_PLAN_SNAPSHOTS = 60
+REST_SPEED = 0.05  # m/s
+REST_HOLD_S = 1.0  # sim seconds at rest near the goal to count as reached
+GOAL_RESEND_S = 2.0  # wall seconds between goal re-sends while the planner ignores it
+
+TOPIC_TYPES = {
+    'odom': Odometry, 'points': PointCloud2, 'plan': Path, 'cmd_vel': Twist,
+    'goal_pose': PoseStamped, 'sim/status': DiagnosticArray, 'diagnostics': DiagnosticArray,
+    '/clock': Clock,
+}
+
+
+def _type_name(msg_type) -> str:
+    module = msg_type.__module__.split('.')[0]
+    return f'{module}/msg/{msg_type.__name__}'
+
+
+class SimMonitor(Node):
+    """Subscribes to what both nodes publish; publishes only the goal."""
+
+    def __init__(self, context: rclpy.Context, bag_dir: Optional[str] = None) -> None:
+        super().__init__('uneven_planner_sim_monitor', context=context)
+        reliable = QoSProfile(depth=50)
+        self.track: list[tuple[float, ...]] = []
+        self.tipped = False
+        self.replan_latencies_ms: list[float] = []
+        self._last_cycle: Optional[int] = None
+        self._status_counts: dict[str, int] = {}
+        self._planner_status = ''
+        self._plans: list[dict] = []
+        self._plan_count = 0
+        self._clock = 0.0
+        self._cmd_sim = RateMeter(window=None)
+        self._cmd_wall = RateMeter(window=None)
+        self._rest_since: Optional[float] = None
+        self._goal_sent_wall: Optional[float] = None
+        self._goal_msg: Optional[PoseStamped] = None
+        self.create_subscription(Odometry, 'odom', self._on_odom, reliable)
+        self.create_subscription(Clock, '/clock', self._on_clock, reliable)
+        self.create_subscription(DiagnosticArray, 'sim/status', self._on_sim_status, reliable)
+        self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, reliable)
+        self.create_subscription(Twist, 'cmd_vel', self._on_cmd, reliable)
+        self.create_subscription(Path, 'plan', self._on_plan, reliable)
+        self._goal_pub = self.create_publisher(PoseStamped, 'goal_pose', QoSProfile(depth=1))
+        self._bag = None
+        if bag_dir:
+            self._open_bag(bag_dir)
+
+    # Recording -------------------------------------------------------------------------
+    def _open_bag(self, bag_dir: str) -> None:
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import get_typestore, Stores
+        typestore = get_typestore(Stores.ROS2_JAZZY)
+        self._bag = Writer(bag_dir, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._bag.open()
+        for topic, msg_type in TOPIC_TYPES.items():
+            connection = self._bag.add_connection(topic.lstrip('/') if topic != '/clock'
+                                                  else '/clock', _type_name(msg_type),
+                                                  typestore=typestore)
+            qos = qos_profile_sensor_data if topic == 'points' else QoSProfile(depth=50)
+            self.create_subscription(msg_type, topic, self._recorder(connection), qos, raw=True)
+
+    def _recorder(self, connection):
+        def record(data: bytes) -> None:
+            if self._bag is not None:
+                self._bag.write(connection, time.time_ns(), data)
+        return record
+
+    def close_bag(self) -> None:
+        """Finish the rosbag2 (mcap) file, if recording."""
+        if self._bag is not None:
+            bag, self._bag = self._bag, None
+            bag.close()
+
+    # Callbacks -------------------------------------------------------------------------
+    def _on_clock(self, msg: Clock) -> None:
+        self._clock = stamp_to_sec(msg.clock)
+
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            s = odometry_to_state(msg)
+        except ValueError:
+            return
+        self.track.append((s.stamp, s.x, s.y, s.z, s.roll, s.pitch, s.yaw, s.vx, s.vy))
+
+    def _on_sim_status(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            for kv in status.values:
+                if kv.key == 'tipped' and kv.value.lower() == 'true':
+                    self.tipped = True
+
+    def _on_diagnostics(self, msg: DiagnosticArray) -> None:
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if 'replan_latency_ms' not in values and 'status' not in values:
+                continue
+            reason = values.get('status', status.message)
+            self._planner_status = reason
+            cycle = values.get('cycle')
+            try:
+                cycle_no = int(cycle) if cycle is not None else None
+                latency = float(values.get('replan_latency_ms', 'nan'))
+            except ValueError:
+                continue
+            if cycle_no is not None and cycle_no != self._last_cycle and math.isfinite(latency):
+                self._last_cycle = cycle_no
+                self.replan_latencies_ms.append(latency)
+                self._status_counts[reason] = self._status_counts.get(reason, 0) + 1
+
+    def _on_cmd(self, msg: Twist) -> None:
+        self._cmd_sim.tick(self._clock)
+        self._cmd_wall.tick(time.monotonic())
+
+    def _on_plan(self, msg: Path) -> None:
+        self._plan_count += 1
+        if len(msg.poses) == 0:
+            return
+        xy = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+        snap = {'t': stamp_to_sec(msg.header.stamp), 'x': [p[0] for p in xy],
+                'y': [p[1] for p in xy]}
+        if len(self._plans) >= MAX_PLAN_SNAPSHOTS:
+            self._plans = self._plans[::2]
+        self._plans.append(snap)
+
+    # Queries ---------------------------------------------------------------------------
+    def ready(self) -> bool:
+        """Both nodes are up: the sim publishes odometry and the planner drives cmd_vel."""
+        return bool(self.track) and len(self._cmd_wall) > 0
+
+    def sim_time(self) -> float:
+        """Latest sim time seen (clock or odometry)."""
+        return max(self._clock, self.track[-1][0] if self.track else 0.0)
+
+    def send_goal(self, goal: tuple[float, float]) -> None:
+        """Publish the goal on ``goal_pose`` in the odom frame."""
+        msg = PoseStamped()
+        msg.header.frame_id = 'odom'
+        msg.pose.position.x, msg.pose.position.y = float(goal[0]), float(goal[1])
+        msg.pose.orientation.w = 1.0
+        self._goal_msg = msg
+        self._goal_sent_wall = time.monotonic()
+        self._goal_pub.publish(msg)
+
+    def resend_goal_if_ignored(self, goal: tuple[float, float]) -> None:
+        """Re-publish the goal while the planner still reports having none (discovery races)."""
+        if (self._goal_msg is not None and self._planner_status in ('', 'no_goal')
+                and time.monotonic() - self._goal_sent_wall > GOAL_RESEND_S):
+            self.send_goal(goal)
+
+    def at_rest_near(self, goal: tuple[float, float], tolerance: float) -> bool:
+        """The robot has stood still within ``tolerance`` of the goal for REST_HOLD_S."""
+        if not self.track:
+            return False
+        t, x, y = self.track[-1][:3]
+        vx, vy = self.track[-1][7:9]
+        if math.hypot(x - goal[0], y - goal[1]) <= tolerance and math.hypot(vx, vy) < REST_SPEED:
+            if self._rest_since is None:
+                self._rest_since = t
+            return t - self._rest_since >= REST_HOLD_S
+        self._rest_since = None
+        return False
+
+    def track_array(self, since: float = -math.inf) -> np.ndarray:
+        """(K, 9) t, x, y, z, roll, pitch, yaw, vx, vy from odometry at or after ``since``."""
+        rows = [r for r in self.track if r[0] >= since]
+        return np.asarray(rows, dtype=float).reshape(-1, 9)
+
+    def cmd_rates(self) -> tuple[float, float]:
+        """Mean cmd_vel rate in sim time and in wall time, Hz."""
+        return self._cmd_sim.rate(), self._cmd_wall.rate()
+
+    def plan_snapshots(self) -> list[dict]:
+        """Planned paths seen (thinned to at most MAX_PLAN_SNAPSHOTS)."""
+        return list(self._plans)
+
+    def status_counts(self) -> dict[str, int]:
+        """Planner cycles per reported status."""
+        return dict(self._status_counts)
