@@ -115,6 +115,30 @@ def test_rejects_malformed_input_and_too_few_points():
         fit_quality(fit_ridge(points, CENTER), points[:10] + [30.0, 0.0, 0.0])
 
 
+def test_singular_normal_equations_need_a_ridge_weight():
+    # Three columns of points: the basis is rank deficient across x, so only ridge > 0 solves.
+    y = np.linspace(-6.9, 6.9, 300)
+    strip = np.concatenate([np.column_stack([np.full_like(y, x), y, np.sin(y)])
+                            for x in (-0.15, 0.0, 0.15)])
+    with pytest.raises(ValueError, match='singular'):
+        fit_ridge(strip, (0.0, 0.0), ridge=0.0)
+    with pytest.raises(ValueError, match='ridge'):
+        fit_ridge(strip, (0.0, 0.0), ridge=-1.0)
+    fit = fit_ridge(strip, (0.0, 0.0))
+    assert fit_quality(fit, strip)['rmse_m'] < 2e-3
+
+
+def test_heights_at_an_altitude_fit_as_well_as_near_zero():
+    rng = np.random.default_rng(10)
+    f = gaussian_hills(seed=11)
+    train = cloud(f, *disc_points(rng, 10000))
+    held = cloud(f, *disc_points(rng, 5000))
+    near = fit_quality(fit_ridge(train, CENTER), held)['rmse_m']
+    lifted = fit_quality(fit_ridge(train + [0.0, 0.0, 850.0], CENTER),
+                         held + [0.0, 0.0, 850.0])['rmse_m']
+    assert lifted == pytest.approx(near, rel=1e-3, abs=1e-7)
+
+
 def test_fit_quality_reports_rmse_and_max_error():
     rng = np.random.default_rng(7)
     f = gaussian_hills(seed=8)

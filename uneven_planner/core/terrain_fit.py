@@ -82,7 +82,7 @@ def _validated(points, center, radius: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _binned(local: np.ndarray, radius: float, bin_size: float, num_frequencies: int,
-            max_points: int) -> tuple[np.ndarray, int]:
+            max_points: int) -> np.ndarray:
     """Bin centroids as a (max_points, 4) array of u, v, z, weight (padding has weight 0).
 
     If more bins are occupied than ``max_points``, a fixed-seed random subset is kept.
@@ -108,7 +108,7 @@ def _binned(local: np.ndarray, radius: float, bin_size: float, num_frequencies: 
     out = np.zeros((max_points, 4))
     out[:cent.shape[0], :3] = cent
     out[:cent.shape[0], 3] = 1.0
-    return out, int(cent.shape[0])
+    return out
 
 
 def _lattice_sum_index(ab: np.ndarray, i_max: int, width: int) -> tuple[np.ndarray, np.ndarray]:
@@ -149,6 +149,10 @@ def _ridge_solver(num_frequencies: int):
     @jax.jit
     def solve(data: jax.Array, dk: jax.Array, ridge: jax.Array) -> jax.Array:
         u, v, z, w = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
+        total = jnp.sum(w)
+        # Fit heights about their mean (a map frame may sit at an altitude of hundreds of metres).
+        mean = jnp.sum(w * z) / total
+        z = z - mean
         xp = powers(jnp.exp(1j * dk * u), 2 * i_max)
         x = jnp.stack([jnp.conj(p) for p in xp[:0:-1]] + xp, axis=1)
         y = jnp.stack(powers(jnp.exp(1j * dk * v), 2 * j_max), axis=1)
@@ -164,17 +168,18 @@ def _ridge_solver(num_frequencies: int):
                                          jnp.where(is_cos[:, None], (f_sum - f_diff).imag,
                                                    (f_sum + f_diff).imag)))
         rhs = jnp.where(is_cos, f_z[lin_idx].real, f_z[lin_idx].imag)
-        total = jnp.sum(w)
         gram = gram / total + ridge * jnp.eye(2 * n)
         coef = jsl.cho_solve(jsl.cho_factor(gram), rhs / total)
-        return dk * lattice[:n], coef[:n], dk * lattice[1:n + 1], coef[n:]
+        # Row 0 of the lattice is the zero frequency: its cosine is the constant 1.
+        return dk * lattice[:n], coef[:n].at[0].add(mean), dk * lattice[1:n + 1], coef[n:]
 
     return solve
 
 
 def _prepared(points, center, radius, num_frequencies, bin_size, max_points):
+    """Validated, binned and padded fit data (P, 4) and the centre."""
     local, c = _validated(points, center, radius)
-    return _binned(local, radius, bin_size, num_frequencies, max_points)[0], c
+    return _binned(local, radius, bin_size, num_frequencies, max_points), c
 
 
 def fit_ridge(points, center, radius: float = PATCH_RADIUS,
@@ -198,11 +203,17 @@ def fit_ridge(points, center, radius: float = PATCH_RADIUS,
         bin_size: side of the square bins in metres.
 
     Raises:
-        ValueError: for a malformed array or centre, or fewer than 2N occupied bins.
+        ValueError: for a malformed array or centre, fewer than 2N occupied bins, or normal
+            equations that are singular (only possible with ``ridge`` = 0).
     """
     data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
+    if not np.isfinite(ridge) or ridge < 0.0:
+        raise ValueError(f'ridge must be a non-negative number, got {ridge!r}')
     cos_freqs, a, sin_freqs, b = _ridge_solver(num_frequencies)(
         data, lattice_spacing(radius), ridge)
+    if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
+        raise ValueError(f'the normal equations are singular for these points; use a ridge '
+                         f'weight above {ridge:g}')
     return FourierTerrain(cos_freqs=cos_freqs, a=a, sin_freqs=sin_freqs, b=b,
                           center=jnp.asarray(c), radius=jnp.asarray(float(radius)))
 
