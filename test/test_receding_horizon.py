@@ -10,7 +10,7 @@ import pytest
 from uneven_planner.core import trajectory
 from uneven_planner.core.planning_problem import PlanningError
 from uneven_planner.core.projection import ProjectionError, Projector
-from uneven_planner.core.terrain import height
+from uneven_planner.core.terrain import height, height_and_gradient
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.receding_horizon import CoverageGrid, footprint_points, PoseHistory
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
@@ -212,8 +212,30 @@ def test_low_coverage_stops_and_local_goal_stays_on_observed_ground(terrain_grid
     rh.on_odom(robot.state(), 1.1)
     report = rh.cycle(1.1)
     assert report.planned and not report.is_final
-    assert 1.0 < report.local_goal[0] < 3.5 and abs(report.local_goal[1]) < 1e-9
+    assert 1.0 < report.local_goal[0] < 3.5 and abs(report.local_goal[1]) <= 0.25
     assert rh.command(1.2)[2].reason == 'ok'
+
+
+def test_local_goal_avoids_steep_ground():
+    xs = np.arange(-12.0, 12.0, 0.1)
+    gx, gy = np.meshgrid(xs, xs)
+    bump = 0.6 * np.exp(-((gx + 1.0) ** 2 + gy ** 2) / (2 * 0.8 ** 2))  # up to 24 deg
+    cloud = np.column_stack([gx.ravel(), gy.ravel(), bump.ravel()])
+    rh = make_rh()
+    rh.on_odom(State(-5.0, 0.0), 1.0)
+    rh.on_cloud(cloud, 1.0)
+    rh.set_goal((5.0, 0.0), 1.0)
+    report = rh.cycle(1.0)
+    assert report.planned and not report.is_final
+    x, y = report.local_goal
+    assert x > -1.5 and abs(y) > 1.0  # beside the bump, not on its flank
+    _, dzdx, dzdy = height_and_gradient(report.terrain, x, y)
+    assert math.degrees(math.atan(math.hypot(dzdx, dzdy))) <= 12.0
+    rh.set_goal((-1.0, 0.0), 1.0)  # the goal on the bump's top is flat: fine
+    assert rh.cycle(1.0).is_final
+    rh.set_goal((-1.6, 0.0), 1.0)  # on its flank: refused
+    report = rh.cycle(1.0)
+    assert report.status.reason == 'unsafe' and 'slope' in report.status.message
 
 
 @pytest.mark.parametrize('error, reason', [

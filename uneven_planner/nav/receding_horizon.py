@@ -44,13 +44,13 @@ import time
 from typing import Any, Callable, Mapping, Optional, Protocol, Sequence
 
 import numpy as np
+from scipy import ndimage
 
 from uneven_planner.core.planning_problem import patch_bounds, PlanningError, PlanningProblem
 from uneven_planner.core.projection import ProjectionError
-from uneven_planner.core.terrain import FourierTerrain
+from uneven_planner.core.terrain import FourierTerrain, height_and_gradient
 from uneven_planner.core.terrain_fit import fit_ridge
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.nav.local_goal import choose_local_goal
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.stats import percentiles
 from uneven_planner.nav.tracking import TrackingController
@@ -107,7 +107,8 @@ class RecedingHorizonConfig:
         min_patch_coverage: observed fraction of the patch needed to plan.
         goal_check_radius: radius of the disc around a local goal that must be observed.
         min_goal_coverage: observed fraction of that disc.
-        local_goal_step: how far a local goal is pulled back per test.
+        min_progress: a local goal must be this much closer to the goal than the start.
+        max_goal_slope_deg: steepest fitted terrain slope accepted at a (local) goal.
         odom_timeout_s: odometry older than this stops the robot.
         cloud_timeout_s: no cloud stamped within this stops the robot.
         goal_tolerance: the goal is reached within this distance.
@@ -134,7 +135,8 @@ class RecedingHorizonConfig:
     min_patch_coverage: float = 0.25
     goal_check_radius: float = 1.0
     min_goal_coverage: float = 0.3
-    local_goal_step: float = 0.25
+    min_progress: float = 0.25
+    max_goal_slope_deg: float = 12.0
     odom_timeout_s: float = 0.5
     cloud_timeout_s: float = 2.0
     goal_tolerance: float = 0.3
@@ -150,7 +152,7 @@ class RecedingHorizonConfig:
     def __post_init__(self) -> None:
         """Reject settings that cannot work, with the field's name."""
         for name in ('patch_radius', 'map_cell_size', 'map_keep_radius', 'coverage_cell',
-                     'goal_check_radius', 'local_goal_step', 'odom_timeout_s',
+                     'goal_check_radius', 'min_progress', 'odom_timeout_s',
                      'cloud_timeout_s', 'goal_tolerance', 'safety_horizon_s',
                      'max_tracking_error', 'accel_time_constant_s', 'max_residual_m'):
             value = getattr(self, name)
@@ -159,7 +161,8 @@ class RecedingHorizonConfig:
         for name in ('min_patch_coverage', 'min_goal_coverage'):
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)!r}')
-        for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel'):
+        for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel',
+                     'max_goal_slope_deg'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {value!r}')
@@ -304,6 +307,22 @@ class CoverageGrid:
         hit = np.count_nonzero(self._occupied[ii[valid], jj[valid]])
         return float(hit) / total
 
+    def centres(self) -> np.ndarray:
+        """Return the (S, S, 2) odom x, y of every cell's centre."""
+        offsets = (np.arange(self._occupied.shape[0]) - self._n + 0.5) * self.cell
+        gx, gy = np.meshgrid(self.center[0] + offsets, self.center[1] + offsets,
+                             indexing='ij')
+        return np.stack([gx, gy], axis=-1)
+
+    def fraction_map(self, radius: float) -> np.ndarray:
+        """Return, for every cell, :meth:`fraction` of the disc of ``radius`` around it."""
+        span = int(math.ceil(radius / self.cell))
+        offsets = np.arange(-span, span + 1)
+        disc = (offsets[:, None] ** 2 + offsets[None, :] ** 2
+                <= (radius / self.cell) ** 2).astype(float)
+        hits = ndimage.correlate(self._occupied.astype(float), disc, mode='constant', cval=0.0)
+        return hits / disc.sum()
+
 
 @dataclass(frozen=True)
 class _Reference:
@@ -380,6 +399,7 @@ class RecedingHorizonPlanner:
         self._epoch = 0  # incremented by every stop: a cycle begun before it is discarded
         self._plan_status = Status('planning', 'waiting for the first plan')
         self._latencies: deque[float] = deque(maxlen=_LATENCY_WINDOW)
+        self._replans = 0
         self.last_report: Optional[CycleReport] = None
 
     # ------------------------------------------------------------------ inputs
@@ -430,6 +450,11 @@ class RecedingHorizonPlanner:
             self._goal = None
             self._reached = False
             self._stop(Status('planning', 'no goal'))
+
+    def halt(self, status: Status) -> None:
+        """Stop the robot and drop the plan; the next good cycle resumes."""
+        with self._lock:
+            self._stop(status)
 
     @property
     def goal(self) -> Optional[tuple[float, float]]:
@@ -553,6 +578,45 @@ class RecedingHorizonPlanner:
         residual = np.asarray(result.poses.residual, dtype=float)[ahead]
         return float(np.degrees(theta.min())), float(residual.max())
 
+    def _local_goal(self, start: np.ndarray, goal: np.ndarray, lower: np.ndarray,
+                    upper: np.ndarray, coverage: CoverageGrid, terrain: FourierTerrain
+                    ) -> tuple[Optional[np.ndarray], bool, Optional[Status]]:
+        """Return (point, is_final, None), or (None, False, why) if there is nowhere to go.
+
+        The goal itself when it lies in the box, on observed ground (``min_goal_coverage``
+        of the ``goal_check_radius`` disc) no steeper than ``max_goal_slope_deg`` on the fit.
+        Otherwise the coarse coverage cell nearest to the goal that meets the same three
+        tests, provided it is ``min_progress`` closer to the goal than the start: a straight
+        ray towards the goal would put the local goal on top of a hill or in a ditch whose far
+        side the LiDAR cannot see.
+        """
+        cfg = self.config
+        radius = cfg.goal_check_radius
+
+        def slope_deg(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+            _, dzdx, dzdy = height_and_gradient(terrain, x, y)
+            return np.degrees(np.arctan(np.hypot(np.asarray(dzdx), np.asarray(dzdy))))
+
+        if np.all(goal >= lower) and np.all(goal <= upper) \
+                and coverage.fraction(goal, radius) >= cfg.min_goal_coverage:
+            steep = float(slope_deg(goal[:1], goal[1:])[0])
+            if steep <= cfg.max_goal_slope_deg:
+                return goal, True, None
+            return None, False, Status('unsafe', f'the goal is on a {steep:.0f} deg slope '
+                                       f'(limit {cfg.max_goal_slope_deg:g} deg)')
+        centres = coverage.centres()  # a fixed shape: the slope is compiled once
+        usable = (np.all(centres >= lower, axis=-1) & np.all(centres <= upper, axis=-1)
+                  & (coverage.fraction_map(radius) >= cfg.min_goal_coverage)
+                  & (slope_deg(centres[..., 0], centres[..., 1]) <= cfg.max_goal_slope_deg))
+        candidates = centres[usable]
+        if candidates.size:
+            left = np.hypot(candidates[:, 0] - goal[0], candidates[:, 1] - goal[1])
+            best = int(np.argmin(left))
+            if left[best] <= np.hypot(*(start - goal)) - cfg.min_progress:
+                return candidates[best], False, None
+        return None, False, Status('low_coverage', 'no observed, gentle ground closer to the '
+                                   'goal inside the patch')
+
     def _snapshot(self, now: float) -> tuple[Optional[Status], dict]:
         """Gate the inputs, update the map and take what the cycle needs (lock taken)."""
         cfg = self.config
@@ -596,22 +660,6 @@ class RecedingHorizonPlanner:
                 'low_coverage', f'only {100 * coverage.patch_fraction:.0f}% of the '
                 f'{cfg.patch_radius:g} m patch observed (need '
                 f'{100 * cfg.min_patch_coverage:.0f}%)'), base)
-        start_time, start_pos, start_vel, start_acc = self._start_state(
-            now, snap['odom'], reference)
-        lower, upper = patch_bounds(robot, cfg.patch_radius, cfg.patch_margin)
-
-        def usable(xy: np.ndarray) -> bool:
-            in_box = bool(np.all(xy >= lower) and np.all(xy <= upper))
-            return in_box and (coverage.fraction(xy, cfg.goal_check_radius)
-                               >= cfg.min_goal_coverage)
-
-        local, is_final = choose_local_goal(start_pos, snap['goal'], cfg.patch_radius,
-                                            cfg.patch_margin, inside=usable,
-                                            step=cfg.local_goal_step)
-        base.update(local_goal=(float(local[0]), float(local[1])), is_final=is_final)
-        if not is_final and np.hypot(*(local - np.asarray(start_pos))) < cfg.local_goal_step:
-            return self._fail(now, snap['epoch'], Status(
-                'low_coverage', 'no observed ground towards the goal inside the patch'), base)
         started = self._clock()
         try:
             terrain, fit_time = self._fit(robot)
@@ -619,6 +667,14 @@ class RecedingHorizonPlanner:
             return self._fail(now, snap['epoch'],
                               Status('low_coverage', f'terrain fit failed: {error}'), base)
         base.update(fit_time_s=fit_time, terrain=terrain)
+        start_time, start_pos, start_vel, start_acc = self._start_state(
+            now, snap['odom'], reference)
+        lower, upper = patch_bounds(robot, cfg.patch_radius, cfg.patch_margin)
+        local, is_final, problem_status = self._local_goal(
+            np.asarray(start_pos), snap['goal'], lower, upper, coverage, terrain)
+        if local is None:
+            return self._fail(now, snap['epoch'], problem_status, base)
+        base.update(local_goal=(float(local[0]), float(local[1])), is_final=is_final)
         try:
             problem = PlanningProblem(start_pos=start_pos, start_vel=start_vel,
                                       start_acc=start_acc, goal_pos=tuple(local),
@@ -644,7 +700,7 @@ class RecedingHorizonPlanner:
                           acc=np.asarray(result.acc, dtype=float), start_time=start_time,
                           final=is_final)
         with self._lock:
-            self._latencies.append(latency)
+            self._record(latency)
             if self._epoch != snap['epoch']:
                 return self._report(CycleReport(now, self._plan_status, latency_s=latency,
                                                 **base))
@@ -680,12 +736,17 @@ class RecedingHorizonPlanner:
         """
         with self._lock:
             if latency is not None:
-                self._latencies.append(latency)
+                self._record(latency)
             if self._epoch != epoch:
                 return self._report(CycleReport(now, self._plan_status,
                                                 latency_s=latency or 0.0, **base))
             self._stop(status)
             return self._report(CycleReport(now, status, latency_s=latency or 0.0, **base))
+
+    def _record(self, latency: float) -> None:
+        """Count a replan and keep its latency (lock held)."""
+        self._replans += 1
+        self._latencies.append(latency)
 
     def _report(self, report: CycleReport) -> CycleReport:
         """Remember and return a report."""
@@ -701,6 +762,6 @@ class RecedingHorizonPlanner:
 
     @property
     def replans(self) -> int:
-        """Return the number of replan latencies held (up to the last 1000)."""
+        """Return the number of replans so far (the statistics cover the last 1000)."""
         with self._lock:
-            return len(self._latencies)
+            return self._replans

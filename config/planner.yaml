@@ -1,0 +1,86 @@
+# planner_node: receding-horizon planner on uneven terrain. Every parameter is read-only (set at
+# start) and has a default, so the node also runs with no arguments.
+# Run: planner_node --ros-args --params-file config/planner.yaml [-p NAME:=VALUE ...]
+# With the simulator add -p use_sim_time:=true (all stamps are then sim time).
+# Doubles must be written as doubles (7.0, not 7): ROS 2 parameters are strictly typed.
+planner_node:
+  ros__parameters:
+    # --- frames and topics ---------------------------------------------------------------
+    odom_frame_id: odom             # world frame: plan, markers and the map are in it
+    base_frame_id: base_link        # robot frame; goals in it are relative to the robot
+    lidar_frame_id: lidar_link      # clouds in this frame are mapped by lidar_xyz / lidar_rpy
+    lidar_xyz: [0.0, 0.0, 0.495]    # LiDAR origin in base_link, m (tf2 is used where present)
+    lidar_rpy: [0.0, 0.0, 0.0]      # LiDAR orientation in base_link, rad, R = Rz Ry Rx
+    twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
+    control_rate_hz: 20.0           # cmd_vel rate, steady clock (>= 20)
+    replan_period_s: 1.0            # ROS-time seconds between planning cycles
+    map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
+    cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time
+    max_cloud_points: 500000        # larger clouds are dropped
+    publish_markers: true           # ~/markers: patch by height, contacts by tip-over margin
+    marker_spacing: 0.25            # grid step of the patch marker, m
+    diagnostics_period_s: 1.0       # diagnostics period (plus one per replan / status change)
+    jax_cache_dir: ''               # '' = ~/.cache/uneven_planner/jax; 'none' = no cache
+
+    # --- terrain patch and rolling map ---------------------------------------------------
+    patch_radius: 7.0               # m, terrain fitted over this disc around the robot (paper)
+    num_frequencies: 100            # Fourier frequencies N (paper: 100)
+    patch_margin: 0.6               # m, planning box inscribed in patch_radius - margin
+    map_cell_size: 0.1              # m, rolling height map cells
+    map_keep_radius: 12.0           # m, cells farther from the robot are forgotten
+    map_reduce: mean                # mean | max height of a scan's points in a cell
+    footprint_points: true          # the ground under the wheels (from odom) goes in the map
+    coverage_cell: 0.5              # m, coarse cells on which coverage is measured
+    min_patch_coverage: 0.25        # observed fraction of the patch needed to plan
+    goal_check_radius: 1.0          # m, disc around a local goal that must be observed ...
+    min_goal_coverage: 0.3          # ... to at least this fraction
+    min_progress: 0.25              # m, a local goal must be this much nearer the goal
+    max_goal_slope_deg: 12.0        # steepest fitted slope at a (local) goal
+
+    # --- safety --------------------------------------------------------------------------
+    odom_timeout_s: 0.5             # older odometry: stop ('stale_odom')
+    cloud_timeout_s: 2.0            # no cloud stamped within this: stop ('no_cloud')
+    goal_tolerance: 0.3             # m, goal reached ('reached')
+    min_tipover_deg: 10.0           # smallest accepted tip-over margin ahead ('unsafe')
+    max_residual_m: 0.08            # largest accepted four-wheel residual ahead ('unsafe')
+    safety_horizon_s: 10.0          # s of each plan that are checked (all of a final plan)
+
+    # --- re-planning ---------------------------------------------------------------------
+    replan_lead_s: 0.3              # s, a new plan takes over this long after its cycle began
+    max_tracking_error: 0.75        # m, farther from the reference: plan from odometry
+    refit_distance: 0.5             # m, re-use the fit this close when no cloud came
+    accel_time_constant_s: 0.3      # s, low-pass of the odometry acceleration estimate
+    max_start_accel: 1.0            # m/s^2, clip of that estimate
+
+    # --- trajectory tracking (cmd_vel) ---------------------------------------------------
+    tracking:
+      v_max: 1.0                    # m/s
+      omega_max: 1.5                # rad/s
+      a_max: 1.0                    # m/s^2
+      alpha_max: 3.0                # rad/s^2
+      k_x: 1.0                      # along-track gain, 1/s
+      k_y: 4.0                      # cross-track gain, 1/m^2
+      k_yaw: 4.0                    # heading gain (times speed), 1/m
+      k_heading: 1.0                # speed-independent heading gain, 1/s
+      k_approach: 1.5               # turn gain towards the end point after the plan, 1/s
+      approach_speed: 0.3           # m/s after the plan's time has run out
+      max_dt: 0.5                   # s, time-step cap of the rate limits
+
+    # --- vehicle (Clearpath Husky of pybullet_data/husky/husky.urdf) ----------------------
+    vehicle:
+      half_length: 0.256            # m, wheel centres at x = +-half_length
+      half_width: 0.2854            # m, wheel centres at y = +-half_width
+      wheel_radius: 0.17775         # m
+      wheel_center_z: 0.03282       # m, wheel centres above base_link
+      base_link_height: 0.14493     # m, base_link above the contact plane at rest
+      mass: 44.0                    # kg
+      com: [-0.067, 0.0, 0.08307]   # m, centre of mass in base_link
+
+    # --- trajectory optimiser (uneven_planner.core.planner.PlannerConfig) -----------------
+    method: gd                      # gd (projected gradient descent) | cem
+    w_theta: 0.05                   # weight evening out the four tip-over margins (paper 0.05)
+    epsilon: 0.1                    # rad, tip-over margin below which the cost rises
+    iterations: 50                  # outer iterations
+    use_stability: true             # false: kinematic cost only (the paper's baseline)
+    num_steps: 100                  # trajectory samples (paper: 100)
+    dt: 0.2                         # s between samples (paper: 0.2)
