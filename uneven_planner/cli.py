@@ -101,6 +101,45 @@ def _cmd_validate_pose(args: argparse.Namespace) -> None:
             for key, s in summary.items()))
 
 
+def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out: str,
+             plot: str | None, bag: str | None) -> dict:
+    from uneven_planner.ros.sim_run import run_sim, SimRun
+    out_dir = os.path.dirname(os.path.abspath(out))
+    if bag and os.path.exists(bag):
+        raise UserError(f'--bag {bag} already exists; rosbag2 writes a new folder')
+    run = SimRun(terrain_file=terrain, start=tuple(start), goal=tuple(goal), timeout_s=timeout,
+                 use_stability=use_stability, bag_dir=bag,
+                 log_dir=os.path.join(out_dir, 'logs'))
+    report = run_sim(run)
+    write_json(out, report)
+    if plot:
+        from uneven_planner.core.terrain_file import load_terrain
+        from uneven_planner.plots import plot_sim_report
+        from uneven_planner.sim.terrains import default_terrain_path
+        plot_sim_report(report, load_terrain(terrain or default_terrain_path()), plot)
+    lat = report['replan_latency_ms']
+    p95 = 'n/a' if lat['p95'] is None else f'{lat["p95"]:.0f} ms'
+    print(f'wrote {out}: {report["outcome"]}, final distance {report["final_distance_m"]:.2f} m '
+          f'after {report["time_s"]:.1f} s, min tip-over angle '
+          f'{report["min_tipover_angle_deg"]:.1f} deg, replan p95 {p95}, '
+          f'cmd_vel {report["cmd_vel_rate_hz"]:.1f} Hz')
+    return report
+
+
+def _cmd_sim(args: argparse.Namespace) -> None:
+    from uneven_planner.core.terrain_file import load_terrain
+    load_terrain(args.terrain)  # a bad file is a one-line error before any process starts
+    _run_sim(args.terrain, args.start, args.goal, args.timeout, not args.no_stability,
+             args.out, args.plot, args.bag)
+
+
+def _cmd_demo(args: argparse.Namespace) -> None:
+    from uneven_planner.sim.terrains import HAZARD_GOAL, HAZARD_START
+    out = os.path.join(args.out, 'report.json')
+    _run_sim('', (HAZARD_START[0], HAZARD_START[1], 0.0), HAZARD_GOAL, args.timeout,
+             not args.no_stability, out, os.path.join(args.out, 'report.png'), args.bag)
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command (also used to document the CLI)."""
     from uneven_planner.core.pose import DEFAULT_MODEL, MODELS
@@ -135,6 +174,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, metavar='RESULT.json')
     p.add_argument('--plot', default=None, metavar='RESULT.png', help='error box plots')
     p.set_defaults(func=_cmd_validate_pose)
+
+    p = sub.add_parser('sim', help='closed loop: sim and planner nodes over ROS 2 topics')
+    p.add_argument('--terrain', required=True, metavar='FILE.npz')
+    p.add_argument('--start', required=True, type=parse_xyyaw, metavar='X,Y,YAW')
+    p.add_argument('--goal', required=True, type=parse_xy, metavar='X,Y')
+    p.add_argument('--timeout', type=float, default=180.0, metavar='S',
+                   help='sim seconds after the goal is sent (default 180)')
+    p.add_argument('--no-stability', action='store_true', help='plan without the cost c_s')
+    p.add_argument('--out', required=True, metavar='REPORT.json')
+    p.add_argument('--plot', default=None, metavar='REPORT.png')
+    p.add_argument('--bag', default=None, metavar='DIR', help='record the topics (mcap)')
+    p.set_defaults(func=_cmd_sim)
+
+    p = sub.add_parser('demo', help='`sim` on the bundled default terrain (hazard between '
+                                    'start and goal), headless')
+    p.add_argument('--out', default='results/demo', metavar='DIR',
+                   help='folder for report.json, report.png and logs (default results/demo)')
+    p.add_argument('--timeout', type=float, default=180.0, metavar='S')
+    p.add_argument('--no-stability', action='store_true')
+    p.add_argument('--bag', default=None, metavar='DIR')
+    p.set_defaults(func=_cmd_demo)
     return parser
 
 
