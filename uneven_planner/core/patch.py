@@ -16,7 +16,7 @@ from uneven_planner.errors import UserError
 
 
 def footprint_reach(vehicle: Vehicle) -> float:
-    """Distance from base_link to the farthest wheel edge, metres: the patch margin a pose needs."""
+    """Distance from base_link to the farthest wheel edge (m): the patch margin a pose needs."""
     return float(np.hypot(vehicle.half_length + vehicle.wheel_radius, vehicle.half_width))
 
 
@@ -32,7 +32,8 @@ def fit_patch(grid: TerrainGrid, center: tuple[float, float], radius: float = PA
     try:
         return fit_ridge(points, (cx, cy), radius=radius, num_frequencies=num_frequencies)
     except ValueError as exc:
-        raise UserError(f'cannot fit the terrain patch around ({cx:.2f}, {cy:.2f}): {exc}') from None
+        raise UserError(
+            f'cannot fit the terrain patch around ({cx:.2f}, {cy:.2f}): {exc}') from None
 
 
 def require_in_patch(xy: np.ndarray, center: tuple[float, float], radius: float,
@@ -53,4 +54,4 @@ def require_in_patch(xy: np.ndarray, center: tuple[float, float], radius: float,
         if dist[i] + reach > radius:
             raise UserError(f'{what} {i + 1} at ({x:.2f}, {y:.2f}) is {dist[i]:.2f} m from the '
                             f'patch centre ({center[0]:.2f}, {center[1]:.2f}); the terrain model '
-                            f'covers {radius:g} m including the vehicle\'s {reach:.2f} m reach')
+                            f'covers {radius:g} m, the vehicle reaching {reach:.2f} m around it')
