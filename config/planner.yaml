@@ -12,7 +12,7 @@ planner_node:
     lidar_xyz: [0.0, 0.0, 0.495]    # LiDAR origin in base_link, m (tf2 is used where present)
     lidar_rpy: [0.0, 0.0, 0.0]      # LiDAR orientation in base_link, rad, R = Rz Ry Rx
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
-    control_rate_hz: 20.0           # cmd_vel rate, steady clock (>= 20)
+    control_rate_hz: 25.0           # cmd_vel rate, steady clock (20 at least)
     replan_period_s: 1.0            # ROS-time seconds between planning cycles
     map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
     cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time

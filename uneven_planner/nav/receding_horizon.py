@@ -431,18 +431,19 @@ class RecedingHorizonPlanner:
             self._odom_stamp = stamp
             self.history.add(state, stamp)
 
-    def set_goal(self, xy: Sequence[float], stamp: float) -> None:
-        """Set the goal (odom x, y); re-sending the current goal changes nothing."""
+    def set_goal(self, xy: Sequence[float], stamp: float) -> bool:
+        """Set the goal (odom x, y); return False for a re-sent current goal (kept as is)."""
         goal = np.asarray(xy, dtype=float).reshape(-1)[:2]
         if goal.shape != (2,) or not np.all(np.isfinite(goal)):
             raise ValueError(f'goal must be two finite numbers, got {xy!r}')
         with self._lock:
             if self._goal is not None and np.hypot(*(goal - self._goal)) < _SAME_GOAL:
-                return
+                return False
             self._goal = goal
             self._goal_stamp = float(stamp)
             self._reached = False
             self._stop(Status('planning', 'new goal: waiting for a plan'))
+            return True
 
     def clear_goal(self) -> None:
         """Forget the goal: the robot stops."""

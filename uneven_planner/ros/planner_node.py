@@ -110,7 +110,7 @@ NODE_PARAMETERS = (
               'LiDAR orientation in base_link [roll, pitch, yaw], rad, R = Rz Ry Rx'),
     ParamSpec('twist_stamped', False,
               'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'),
-    ParamSpec('control_rate_hz', 20.0, 'cmd_vel rate (steady clock)', 20.0, 200.0),
+    ParamSpec('control_rate_hz', 25.0, 'cmd_vel rate (steady clock)', 20.0, 200.0),
     ParamSpec('replan_period_s', 1.0, 'ROS-time seconds between planning cycles', 0.1, 60.0),
     ParamSpec('map_update_rate_hz', 10.0, 'how often the newest cloud is added to the map '
               '(older unprocessed ones are dropped)', 0.5, 100.0),
@@ -432,12 +432,13 @@ class PlannerNode(Node):
                 return
             x, y, _ = pose.apply(np.array([[x, y, 0.0]]))[0]
         try:
-            self.rh.set_goal((x, y), stamp_to_sec(msg.header.stamp))
+            changed = self.rh.set_goal((x, y), stamp_to_sec(msg.header.stamp))
         except ValueError as error:
             self._counts['goals_dropped'] += 1
             self.get_logger().warning(f'dropped goal: {error}')
             return
-        self.get_logger().info(f'goal ({x:.2f}, {y:.2f}) in {odom_frame}')
+        if changed:
+            self.get_logger().info(f'goal ({x:.2f}, {y:.2f}) in {odom_frame}')
 
     def _frame_in_odom(self, frame: str, stamp: float, latest: bool = False
                        ) -> Optional[Extrinsics]:

@@ -1,0 +1,285 @@
+"""planner_node as a child process over real ROS 2 topics: plans, cmd_vel, safety, bad input.
+
+The test process plays the robot: it publishes odometry (integrating the commanded cmd_vel
+kinematically) and point clouds sampled from a generated terrain, first in the LiDAR frame
+(with non-trivial extrinsics given to the node as parameters), then in the odom frame.
+"""
+
+import math
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist
+from nav_msgs.msg import Odometry, Path
+import numpy as np
+import pytest
+from sensor_msgs.msg import PointCloud2, PointField
+
+from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
+from uneven_planner.sim.terrains import make_terrain
+
+pytestmark = pytest.mark.slow
+
+READY_TIMEOUT_S = 300.0  # a cold start compiles every JAX function (minutes on a busy CPU)
+LIDAR_XYZ = (0.2, -0.1, 0.6)
+LIDAR_RPY = (0.05, 0.1, 0.3)
+START = (-4.0, -1.0, 0.3)
+GOAL = (2.0, 1.0)
+BASE_HEIGHT = Vehicle().base_link_height
+
+
+class Harness:
+    """The test's ROS side: a kinematic robot on a terrain, and what the node publishes."""
+
+    def __init__(self, grid):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.qos import qos_profile_sensor_data
+
+        from uneven_planner.ros import conversions
+        self.rclpy, self.conv, self.grid = rclpy, conversions, grid
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('planner_node_test', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.odom_pub = self.node.create_publisher(Odometry, 'odom', 10)
+        self.cloud_pub = self.node.create_publisher(PointCloud2, 'points',
+                                                    qos_profile_sensor_data)
+        self.goal_pub = self.node.create_publisher(PoseStamped, 'goal_pose', 10)
+        self.plans, self.cmds, self.diags = [], [], []
+        self.node.create_subscription(Path, 'plan', self.plans.append, 10)
+        self.node.create_subscription(
+            Twist, 'cmd_vel', lambda m: self.cmds.append((time.monotonic(), m)), 50)
+        self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
+        self.x, self.y, self.yaw = START
+        self.v = self.omega = 0.0
+        self.cloud_frame = 'lidar_link'
+        self.publish_odom = True
+        self._last_step = time.monotonic()
+
+    def _on_diag(self, msg):
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            if 'status' in values:
+                self.diags.append(values)
+
+    def now(self):
+        return self.node.get_clock().now().nanoseconds * 1e-9
+
+    def base(self):
+        z = float(self.grid.height_at(self.x, self.y)) + BASE_HEIGHT
+        return Extrinsics((self.x, self.y, z), (0.0, 0.0, self.yaw))
+
+    def odom_msg(self):
+        base = self.base()
+        return self.conv.make_odometry(self.conv.sec_to_stamp(self.now()), 'odom', 'base_link',
+                                       base.xyz, base.rpy, (self.v, 0.0, 0.0),
+                                       (0.0, 0.0, self.omega))
+
+    def cloud_msg(self):
+        points = self.grid.points()[::2]
+        near = np.hypot(points[:, 0] - self.x, points[:, 1] - self.y) <= 10.0
+        points = points[near]
+        if self.cloud_frame == 'lidar_link':  # odom -> sensor: invert mount then base
+            sensor = Extrinsics(LIDAR_XYZ, LIDAR_RPY).then(self.base())
+            points = (points - np.asarray(sensor.xyz)) @ sensor.matrix
+        return self.conv.xyz_to_cloud(points, self.cloud_frame,
+                                      self.conv.sec_to_stamp(self.now()))
+
+    def send_goal(self, xy, frame='odom'):
+        msg = PoseStamped()
+        msg.header.frame_id = frame
+        msg.header.stamp = self.conv.sec_to_stamp(self.now())
+        msg.pose.position.x, msg.pose.position.y = float(xy[0]), float(xy[1])
+        msg.pose.orientation.w = 1.0
+        self.goal_pub.publish(msg)
+
+    def spin(self, seconds, until=None):
+        """Play the robot for up to ``seconds``; return True once ``until()`` holds."""
+        end = time.monotonic() + seconds
+        next_odom = next_cloud = time.monotonic()
+        while time.monotonic() < end:
+            wall = time.monotonic()
+            dt, self._last_step = wall - self._last_step, wall
+            if self.cmds:
+                msg = self.cmds[-1][1]
+                self.v, self.omega = msg.linear.x, msg.angular.z
+            self.x += self.v * math.cos(self.yaw) * dt
+            self.y += self.v * math.sin(self.yaw) * dt
+            self.yaw += self.omega * dt
+            if self.publish_odom and wall >= next_odom:
+                next_odom = wall + 0.02
+                self.odom_pub.publish(self.odom_msg())
+            if self.cloud_frame and wall >= next_cloud:
+                next_cloud = wall + 0.2
+                self.cloud_pub.publish(self.cloud_msg())
+            self.executor.spin_once(timeout_sec=0.005)
+            if until is not None and until():
+                return True
+        return until is None
+
+    def close(self):
+        self.executor.shutdown()
+        self.node.destroy_node()
+        self.rclpy.shutdown(context=self.context)
+
+
+def _node_command(*overrides):
+    cmd = [sys.executable, '-m', 'uneven_planner.ros.planner_node', '--ros-args',
+           '--params-file', 'config/planner.yaml',
+           '-p', 'lidar_xyz:=[%s]' % ','.join(repr(v) for v in LIDAR_XYZ),
+           '-p', 'lidar_rpy:=[%s]' % ','.join(repr(v) for v in LIDAR_RPY),
+           '-p', 'replan_period_s:=0.5']
+    for override in overrides:
+        cmd += ['-p', override]
+    return cmd
+
+
+@pytest.fixture(scope='module')
+def harness(tmp_path_factory):
+    domain = str(random.randint(1, 200))
+    previous = os.environ.get('ROS_DOMAIN_ID')
+    os.environ['ROS_DOMAIN_ID'] = domain
+    log = tmp_path_factory.mktemp('planner_node') / 'planner_node.log'
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(log, 'wb') as out:
+        proc = subprocess.Popen(_node_command(), cwd=root, stdout=out, stderr=subprocess.STDOUT,
+                                stdin=subprocess.DEVNULL, start_new_session=True,
+                                env=dict(os.environ, ROS_DOMAIN_ID=domain,
+                                         PYTHONUNBUFFERED='1'))
+    h = Harness(make_terrain('hills', seed=3, size=30.0, resolution=0.1))
+    h.proc, h.log = proc, log
+    try:
+        ready = h.spin(READY_TIMEOUT_S, until=lambda: proc.poll() is not None or any(
+            d.get('ready') == 'true' for d in h.diags))
+        assert ready and proc.poll() is None, log.read_text()[-3000:]
+        yield h
+    finally:
+        h.close()
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait(timeout=30)
+        if previous is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = previous
+
+
+def _pose_rows(path):
+    rows = []
+    for pose in path.poses:
+        p, q = pose.pose.position, pose.pose.orientation
+        rows.append((p.x, p.y, p.z) + tuple(quat_to_rpy((q.x, q.y, q.z, q.w))))
+    return np.array(rows)
+
+
+def _expected_attitude(grid, x, y, yaw, step=0.3):
+    """Roll and pitch of a plane through the terrain around (x, y), along the heading."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    ahead = (grid.height_at(x + step * c, y + step * s)
+             - grid.height_at(x - step * c, y - step * s)) / (2 * step)
+    left = (grid.height_at(x - step * s, y + step * c)
+            - grid.height_at(x + step * s, y - step * c)) / (2 * step)
+    return math.atan(left), -math.atan(ahead)
+
+
+def test_plan_from_sensor_frame_clouds(harness):
+    h = harness
+    h.send_goal(GOAL)
+    assert h.spin(60.0, until=lambda: len(h.plans) > 0), h.log.read_text()[-3000:]
+    path = h.plans[0]
+    assert path.header.frame_id == 'odom' and len(path.poses) == 100
+    rows = _pose_rows(path)
+    assert np.all(np.isfinite(rows))
+    assert math.hypot(rows[0, 0] - START[0], rows[0, 1] - START[1]) < 0.3
+    start_gap = math.hypot(GOAL[0] - rows[0, 0], GOAL[1] - rows[0, 1])
+    end_gap = math.hypot(GOAL[0] - rows[-1, 0], GOAL[1] - rows[-1, 1])
+    assert end_gap < start_gap - 2.0  # heads for the goal (a local goal 7 m away)
+    terrain_z = h.grid.height_at(rows[:, 0], rows[:, 1]) + BASE_HEIGHT
+    assert np.max(np.abs(rows[:, 2] - terrain_z)) < 0.06  # only with the right extrinsics
+    for x, y, _, roll, pitch, yaw in rows[::5]:
+        exp_roll, exp_pitch = _expected_attitude(h.grid, x, y, yaw)
+        assert abs(roll - exp_roll) < math.radians(4.0)
+        assert abs(pitch - exp_pitch) < math.radians(4.0)
+    stamps = [p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in path.poses]
+    assert np.all(np.diff(stamps) > 0.0)
+
+
+def test_cmd_vel_rate_and_motion(harness):
+    h = harness
+    h.cloud_frame = 'odom'
+    h.spin(1.0)
+    h.cmds.clear()
+    h.spin(4.0)
+    stamps = np.array([t for t, _ in h.cmds])
+    rate = (len(stamps) - 1) / (stamps[-1] - stamps[0])
+    assert rate >= 20.0, rate
+    assert max(abs(m.linear.x) for _, m in h.cmds) > 0.05  # it drives
+    assert math.hypot(h.x - START[0], h.y - START[1]) > 0.2
+    assert h.diags[-1]['status'] == 'ok', h.diags[-1]
+    assert float(h.diags[-1]['replan_latency_ms_p50']) > 0.0
+
+
+def test_stale_odometry_stops_and_recovers(harness):
+    h = harness
+    h.publish_odom = False
+
+    def stopped():
+        return (h.cmds and h.cmds[-1][1].linear.x == 0.0 and h.cmds[-1][1].angular.z == 0.0
+                and h.diags and h.diags[-1]['status'] == 'stale_odom')
+
+    assert h.spin(5.0, until=stopped), h.diags[-1:]
+    h.spin(0.5)
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in h.cmds[-5:])
+    h.publish_odom = True
+    assert h.spin(20.0, until=lambda: abs(h.cmds[-1][1].linear.x) > 0.02), h.diags[-1:]
+    assert h.diags[-1]['status'] == 'ok'
+
+
+def test_malformed_input_is_dropped_and_the_node_lives_on(harness):
+    h = harness
+    dropped = int(h.diags[-1]['clouds_dropped'])
+    garbage = h.cloud_msg()
+    garbage.data = bytes(range(256)) * 7  # wrong size for the layout
+    no_z = h.cloud_msg()
+    no_z.fields = [PointField(name='x', offset=0, datatype=PointField.FLOAT32, count=1),
+                   PointField(name='y', offset=4, datatype=PointField.FLOAT32, count=1)]
+    h.cloud_frame = None  # only bad clouds for a while
+    for bad in (garbage, no_z):
+        h.cloud_pub.publish(bad)
+        h.spin(0.3)
+    h.send_goal((math.nan, 0.0))
+    h.send_goal(GOAL, frame='map')
+    h.spin(0.5)
+    assert h.spin(3.0, until=lambda: int(h.diags[-1]['clouds_dropped']) >= dropped + 2)
+    assert int(h.diags[-1]['goals_dropped']) >= 2
+    h.cloud_frame = 'odom'
+    count = len(h.cmds)
+    h.spin(1.0)
+    assert len(h.cmds) > count + 15 and h.proc.poll() is None
+    log = h.log.read_text()
+    assert 'bad_size' in log and 'missing_field' in log and "unknown frame 'map'" in log
+
+
+def test_sigint_exits_cleanly(harness):
+    os.killpg(harness.proc.pid, signal.SIGINT)
+    assert harness.proc.wait(timeout=20) == 0, harness.log.read_text()[-3000:]
+    assert 'replans, latency p50' in harness.log.read_text()
+
+
+def test_help_and_bad_arguments():
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    module = [sys.executable, '-m', 'uneven_planner.ros.planner_node']
+    done = subprocess.run(module + ['--help'], cwd=root, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0 and 'ros-args' in done.stdout and 'min_tipover_deg' in done.stdout
+    done = subprocess.run(module + ['--bogus'], cwd=root, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 2 and 'unknown arguments' in done.stderr
