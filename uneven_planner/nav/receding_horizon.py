@@ -2,9 +2,9 @@
 
 Every planning cycle (:meth:`RecedingHorizonPlanner.cycle`) prunes the rolling map around the
 robot, fits the Fourier terrain over the 7 m patch centred on it, picks the goal, or a local
-goal towards it, inside the box the planner enforces and on observed ground, plans from the
-current plan's reference state (or the odometry state after a stop), checks the result, and
-hands it to the tracking controller. :meth:`~RecedingHorizonPlanner.command` (>= 20 Hz) turns
+goal towards it, inside the box the planner enforces, on observed and gentle ground, plans
+from the current plan's reference state (or the odometry state after a stop), checks the
+result, and hands it to the tracking controller. :meth:`~RecedingHorizonPlanner.command` (>= 20 Hz) turns
 the plan and the latest odometry into (v, omega), or (0, 0) with a reason when it is not safe
 to move. Inputs arrive through ``on_cloud`` / ``on_odom`` / ``set_goal``; all times are seconds
 on one clock (ROS time in the node, sim time under ``use_sim_time``).
@@ -14,8 +14,14 @@ Decisions the paper leaves open:
 - Coverage is measured on coarse cells (``coverage_cell``, 0.5 m): a 16-channel LiDAR leaves
   rings of returns, so the map's 0.1 m cells are mostly empty even where the ground is well
   observed. The patch must be ``min_patch_coverage`` covered, the disc of
-  ``goal_check_radius`` around the local goal ``min_goal_coverage``; the local goal is pulled
-  back towards the robot until it is.
+  ``goal_check_radius`` around the local goal ``min_goal_coverage``.
+- The local goal is the goal when it passes these tests, else the coarse cell nearest to the
+  goal that does and whose fitted slope is at most ``max_goal_slope_deg``, not a point on the
+  straight ray (``nav.local_goal``): behind a hill or a ditch the ray's last observed point
+  is on its near flank, and the plan would have to climb it.
+- Once a plan ends at the goal itself it is followed to the end (re-planning each cycle would
+  stretch the rest of the way over a new 19.8 s horizon, and the goal would recede); the
+  robot re-plans only if it strays from it.
 - The robot's own footprint is added to the map from the odometry pose (its wheels stand on
   the ground there): a LiDAR on a mast does not see the ~2 m around itself, and the ridge fit
   is unconstrained in that blind disc otherwise.

@@ -7,11 +7,12 @@ TwistStamped with ``twist_stamped``), ``~/markers`` (visualization_msgs/MarkerAr
 patch coloured by height, the predicted wheel contacts coloured by tip-over margin, the local
 goal) and ``diagnostics`` (diagnostic_msgs/DiagnosticArray).
 
-Threads: the executor (SingleThreadedExecutor, main thread) runs the subscriptions and the
-``cmd_vel`` and diagnostics timers (steady clock, so commands keep coming when sim time
-stalls); one planning thread compiles the JAX functions at start-up, then ingests the newest
-cloud at ``map_update_rate_hz`` (older unprocessed clouds are dropped, never queued) and
-re-plans every ``replan_period_s`` of ROS time. The logic is in
+Threads: the executor (SingleThreadedExecutor, main thread) runs the subscriptions and three
+timers on the steady clock (so commands keep coming when sim time stalls): ``cmd_vel`` at
+``control_rate_hz``, the map update at ``map_update_rate_hz`` (the newest cloud only: a cloud
+callback replaces any unprocessed one, so nothing queues) and diagnostics. One planning
+thread compiles the JAX functions at start-up, then re-plans every ``replan_period_s`` of
+ROS time; a long solve therefore delays neither commands nor the map. The logic is in
 :mod:`uneven_planner.nav.receding_horizon`; this module parses, transforms and publishes.
 
 Clouds in a frame other than the odom frame are mapped into it with tf2 where it is
@@ -71,6 +72,7 @@ except ImportError:
 
 NODE_NAME = 'planner_node'
 LOG_REPEAT_S = 10.0  # a repeated kind of bad input is logged at most this often
+PLANNING_POLL_S = 0.05  # wall seconds between checks whether a planning cycle is due
 DEFAULT_CACHE_DIR = Path('~/.cache/uneven_planner/jax')
 _OK_REASONS = ('ok', 'reached', 'no_goal')
 _ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error')
@@ -349,6 +351,7 @@ class PlannerNode(Node):
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p['control_rate_hz'], self._on_control, clock=steady)
+        self.create_timer(1.0 / p['map_update_rate_hz'], self._ingest_cloud, clock=steady)
         self.create_timer(min(0.1, p['diagnostics_period_s']), self._on_diagnostics,
                           clock=steady)
         self._thread = threading.Thread(target=self._planning_loop, name='planning',
@@ -577,11 +580,9 @@ class PlannerNode(Node):
         cache = 'off' if self._cache_dir is None else str(self._cache_dir)
         self.get_logger().info(f'planner ready (warm-up {self._warmup_s:.1f} s, start-up '
                                f'{self._startup_s:.1f} s, JAX cache {cache})')
-        period = 1.0 / self._p['map_update_rate_hz']
         last_cycle = -math.inf
-        while not self._stop.wait(period):
+        while not self._stop.wait(PLANNING_POLL_S):
             try:
-                self._ingest_cloud()
                 now = self._now()
                 if now < last_cycle:
                     last_cycle = -math.inf  # the clock went back (a restarted sim)
@@ -597,6 +598,8 @@ class PlannerNode(Node):
 
     def _ingest_cloud(self) -> None:
         """Decode, transform and add the newest cloud to the map; drop bad ones with a log."""
+        if not self._ready.is_set():
+            return  # keep the newest for after the warm-up; the map is not needed before
         with self._cloud_lock:
             msg, self._cloud_msg = self._cloud_msg, None
         if msg is None:
@@ -621,7 +624,11 @@ class PlannerNode(Node):
                     if known else 'unknown frame (set lidar_frame_id)'))
                 return
             points = pose.apply(points)
-        self.rh.on_cloud(points, stamp)
+        try:
+            self.rh.on_cloud(points, stamp)
+        except ValueError as error:
+            self._counts['clouds_dropped'] += 1
+            self._warn('cloud_invalid', f'dropped cloud: {error}')
 
     def _after_cycle(self, report: CycleReport) -> None:
         """Publish the plan and markers of a cycle that planned; log status changes."""
