@@ -6,8 +6,9 @@ goal towards it, inside the box the planner enforces, on observed and gentle gro
 from the current plan's reference state (or the odometry state after a stop), checks the
 result, and hands it to the tracking controller. :meth:`~RecedingHorizonPlanner.command`
 (>= 20 Hz) turns the plan and the latest odometry into (v, omega), or (0, 0) with a reason
-when it is not safe to move. Inputs arrive through ``on_cloud`` / ``on_odom`` / ``set_goal``; all times are seconds
-on one clock (ROS time in the node, sim time under ``use_sim_time``).
+when it is not safe to move. Inputs arrive through ``on_cloud`` / ``on_odom`` /
+``set_goal``; all times are seconds on one clock (ROS time in the node, sim time under
+``use_sim_time``).
 
 Decisions the paper leaves open:
 
