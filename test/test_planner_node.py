@@ -19,6 +19,7 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
 from sensor_msgs.msg import PointCloud2, PointField
+from visualization_msgs.msg import MarkerArray
 
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
@@ -58,6 +59,9 @@ class Harness:
         self.node.create_subscription(
             Twist, 'cmd_vel', lambda m: self.cmds.append((time.monotonic(), m)), 50)
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
+        self.markers = []
+        self.node.create_subscription(MarkerArray, '/planner_node/markers', self.markers.append,
+                                      10)
         self.x, self.y, self.yaw = START
         self.v = self.omega = 0.0
         self.cloud_frame = 'lidar_link'
@@ -210,6 +214,16 @@ def test_plan_from_sensor_frame_clouds(harness):
         assert abs(pitch - exp_pitch) < math.radians(4.0)
     stamps = [p.header.stamp.sec + 1e-9 * p.header.stamp.nanosec for p in path.poses]
     assert np.all(np.diff(stamps) > 0.0)
+    assert h.spin(5.0, until=lambda: len(h.markers) > 0)
+    patch, contacts, local_goal = h.markers[0].markers
+    assert patch.ns == 'patch' and len(patch.points) == len(patch.colors) > 1000
+    patch_z = np.array([p.z for p in patch.points])
+    patch_xy = np.array([(p.x, p.y) for p in patch.points])
+    near = np.hypot(patch_xy[:, 0] - START[0], patch_xy[:, 1] - START[1]) < 4.0
+    truth = h.grid.height_at(patch_xy[near, 0], patch_xy[near, 1])
+    assert np.median(np.abs(patch_z[near] - truth)) < 0.02  # the fitted patch, coloured
+    assert contacts.ns == 'contacts' and len(contacts.points) == len(contacts.colors) >= 200
+    assert local_goal.ns == 'local_goal'
 
 
 def test_cmd_vel_rate_and_motion(harness):
