@@ -19,11 +19,11 @@ from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
 from sensor_msgs.msg import PointCloud2, PointField
-from visualization_msgs.msg import MarkerArray
 
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
 from uneven_planner.sim.terrains import make_terrain
+from visualization_msgs.msg import MarkerArray
 
 pytestmark = pytest.mark.slow
 
