@@ -48,6 +48,7 @@ class SimMonitor(Node):
         self._last_cycle: Optional[int] = None
         self._status_counts: dict[str, int] = {}
         self._planner_status = ''
+        self._planner_ready = False
         self._plans: list[dict] = []
         self._plan_count = 0
         self._clock = 0.0
@@ -117,6 +118,7 @@ class SimMonitor(Node):
                 continue
             reason = values.get('status', status.message)
             self._planner_status = reason
+            self._planner_ready = self._planner_ready or values.get('ready') == 'true'
             cycle = values.get('cycle')
             try:
                 cycle_no = int(cycle) if cycle is not None else None
@@ -145,8 +147,8 @@ class SimMonitor(Node):
 
     # Queries ---------------------------------------------------------------------------
     def ready(self) -> bool:
-        """Both nodes are up: the sim publishes odometry and the planner drives cmd_vel."""
-        return bool(self.track) and len(self._cmd_wall) > 0
+        """Both nodes are up: the sim publishes odometry, the planner has compiled and drives."""
+        return bool(self.track) and len(self._cmd_wall) > 0 and self._planner_ready
 
     def sim_time(self) -> float:
         """Latest sim time seen (clock or odometry)."""
