@@ -49,10 +49,14 @@ class KinematicPlanner:
         self.warms = []
         self.override = {}
         self.fail = None
+        self.clock = None  # a FakeClock that plan() advances by ``delay``
+        self.delay = 0.0
 
     def plan(self, terrain, problem, warm=None):
         self.problems.append(problem)
         self.warms.append(warm)
+        if self.clock is not None:
+            self.clock.t += self.delay
         if self.fail is not None:
             raise self.fail
         b_eq = problem.boundary_constraints(self.basis)[1]
@@ -67,6 +71,15 @@ class KinematicPlanner:
                   'theta': np.full((k, 4), 0.6), 'ok': True, 'xi': xi}
         fields.update(self.override)
         return SimpleNamespace(**fields)
+
+
+class FakeClock:
+    """A latency clock that only the planner double moves."""
+
+    t = 0.0
+
+    def __call__(self):
+        return self.t
 
 
 def grid_cloud(grid, center, radius=10.0, stride=2):
@@ -100,8 +113,10 @@ def terrain_grid():
 
 
 def make_rh(planner=None, **config):
+    ticks = iter(range(10 ** 9))  # a latency clock stepping 1 ms a call: deterministic leads
     return RecedingHorizonPlanner(planner or KinematicPlanner(), VEHICLE,
-                                  RecedingHorizonConfig(**config))
+                                  RecedingHorizonConfig(**config),
+                                  clock=lambda: 1e-3 * next(ticks))
 
 
 def feed(rh, grid, robot, now):
@@ -118,11 +133,11 @@ def test_drives_to_a_far_goal_through_local_goals_and_stops(terrain_grid):
     rh.set_goal(goal, 0.0)
     dt, now, reports, statuses = 0.05, 0.0, [], []
     while now < 120.0:
-        if round(now / dt) % 4 == 0:  # clouds at 5 Hz
+        if round(now / dt) % 10 == 0:  # clouds at 2 Hz
             feed(rh, terrain_grid, robot, now)
         else:
             rh.on_odom(robot.state(), now)
-        if round(now / dt) % 20 == 0:  # re-plan at 1 Hz
+        if round(now / dt) % 40 == 0:  # re-plan every 2 s
             reports.append(rh.cycle(now))
         v, omega, status = rh.command(now)
         statuses.append(status.reason)
@@ -319,6 +334,27 @@ def test_replan_continues_from_the_reference_state(terrain_grid):
     assert rh._reference.start_time == first.start_time
     rh.command(now + 0.4)
     assert rh._reference.start_time == second.start_time
+
+
+def test_lead_follows_recent_replan_latencies(terrain_grid):
+    clock = FakeClock()
+    planner = KinematicPlanner()
+    planner.clock, planner.delay = clock, 0.8
+    rh = RecedingHorizonPlanner(planner, VEHICLE, RecedingHorizonConfig(replan_lead_s=0.3),
+                                clock=clock)
+    feed(rh, terrain_grid, Robot(terrain_grid, 0.0, 0.0), 10.0)
+    rh.set_goal((9.0, 0.0), 10.0)
+    assert rh.cycle(10.0).start_time == 10.0  # from odometry: no lead
+    rh.command(10.0)
+    report = rh.cycle(10.05)
+    assert report.latency_s == pytest.approx(0.8)
+    assert report.start_time == pytest.approx(10.85)
+    planner.delay = 0.1
+    starts = []
+    for now in (10.1, 10.15, 10.2):
+        rh.command(now)
+        starts.append(rh.cycle(now).start_time - now)
+    assert starts == pytest.approx([0.8, 0.8, 0.45])  # medians of the recent latencies
 
 
 def test_far_from_the_reference_plans_from_odometry(terrain_grid):

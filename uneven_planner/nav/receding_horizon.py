@@ -26,9 +26,10 @@ Decisions the paper leaves open:
 - The robot's own footprint is added to the map from the odometry pose (its wheels stand on
   the ground there): a LiDAR on a mast does not see the ~2 m around itself, and the ridge fit
   is unconstrained in that blind disc otherwise.
-- Continuity: a new plan starts from the current plan's reference state at ``now +
-  replan_lead_s`` and replaces it in the controller at that time, so the reference is
-  continuous in position, velocity and acceleration while the solver runs. After a stop, or
+- Continuity: a new plan starts from the current plan's reference state at ``now + lead``
+  and replaces it in the controller at that time, so the reference is continuous in
+  position, velocity and acceleration while the solver runs; the lead is the median of the
+  last five replan latencies, at least ``replan_lead_s``. After a stop, or
   with the robot farther than ``max_tracking_error`` from the reference, it starts from the
   odometry state (position, planar velocity, a low-pass acceleration estimate).
 - A plan is accepted when it is finite, the planner says ok, and over the first
@@ -69,6 +70,7 @@ REASONS = ('no_odom', 'stale_odom', 'no_goal', 'reached', 'no_cloud', 'low_cover
 _LATENCY_WINDOW = 1000  # replans kept for the latency statistics
 _HISTORY = 400  # odometry states kept for sensor-to-odom transforms (8 s at 50 Hz)
 _SAME_GOAL = 0.01  # m: a re-sent goal this close is the same goal
+_LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
 
 
 class OdomLike(Protocol):
@@ -122,8 +124,8 @@ class RecedingHorizonConfig:
         min_tipover_deg: smallest accepted force-angle margin ahead.
         max_residual_m: largest accepted four-wheel residual ahead.
         safety_horizon_s: how far ahead in a plan the two limits are checked.
-        replan_lead_s: a new plan starts this far after the cycle's time; about the replan
-            latency, so the old plan is followed while the solver runs.
+        replan_lead_s: a new plan starts at least this far after the cycle's time (more when
+            recent replans took longer), so the old plan is followed while the solver runs.
         max_tracking_error: beyond this distance from the reference, plan from odometry.
         refit_distance: re-use the last terrain fit while the robot is within this distance
             of its centre and no cloud arrived since.
@@ -548,7 +550,9 @@ class RecedingHorizonPlanner:
         """Return (start time, position, velocity, acceleration) of the next plan."""
         robot = np.array([odom.x, odom.y])
         if reference is not None:
-            when = now + self.config.replan_lead_s
+            recent = list(self._latencies)[-_LEAD_WINDOW:]
+            lead = max(self.config.replan_lead_s, float(np.median(recent)) if recent else 0.0)
+            when = now + lead
             here, _, _ = reference.state_at(now)
             if np.hypot(*(here - robot)) <= self.config.max_tracking_error:
                 pos, vel, acc = reference.state_at(when)
