@@ -573,6 +573,8 @@ class PlannerNode(Node):
             self.get_logger().error(self.failed + '\n' + traceback.format_exc())
             self._stop.set()
             return
+        if self._stop.is_set():
+            return
         self._startup_s = time.monotonic() - self._started_wall
         self._ready.set()
         self._status = Status('no_goal', 'ready')
