@@ -77,10 +77,25 @@ planner_node:
       com: [-0.067, 0.0, 0.08307]   # m, centre of mass in base_link
 
     # --- trajectory optimiser (uneven_planner.core.planner.PlannerConfig) -----------------
-    method: gd                      # gd (projected gradient descent) | cem
-    w_theta: 0.05                   # weight evening out the four tip-over margins (paper 0.05)
-    epsilon: 0.1                    # rad, tip-over margin below which the cost rises
-    iterations: 50                  # outer iterations
-    use_stability: true             # false: kinematic cost only (the paper's baseline)
-    num_steps: 100                  # trajectory samples (paper: 100)
-    dt: 0.2                         # s between samples (paper: 0.2)
+    method: gd                      # gd (projected gradient descent, the paper's) | cem
+    iterations: 30                  # outer iterations (gd: at most; cem: exactly)
+    learning_rate: 0.3              # gd: initial Adam step, m of control-point motion
+    momentum: 0.9                   # gd: Adam b1
+    batch: 100                      # cem: samples per iteration (paper: 100 and 20)
+    elite_fraction: 0.1             # cem: elite share
+    cem_init_std: 2.0               # cem: initial sigma, m
+    seed: 0                         # cem: PRNG seed
+    w_theta: 0.2                    # evens out the four tip-over margins (paper: 0.05, 0.2)
+    epsilon: 0.6283185307179586     # rad (36 deg), margin below which the stability cost rises
+    w_stability: 20.0               # stability cost weight against the kinematic cost
+    w_acc: 1.0                      # acceleration term of the kinematic cost
+    w_curv: 1.0                     # squared-curvature term of the kinematic cost
+    use_stability: true             # false: kinematic cost only (the --no-stability baseline)
+    pose_model: reduced             # paper | reduced | wheel | wheel3
+    warm_iterations: 2              # gd: Gauss-Newton iterations from the previous poses
+    detours: [-3.0, -1.5, 1.5, 3.0] # gd: lateral offsets (m) of the candidate starts
+    num_steps: 100                  # trajectory samples K (paper: 100)
+    dt: 0.2                         # s between samples (paper: 0.2): a 19.8 s horizon
+    order: 10                       # polynomial degree per axis (paper: 10)
+    rtol: 0.001                     # gd: relative cost change of the stopping rule
+    xtol: 0.02                      # gd: coefficient step of the stopping rule, m

@@ -222,7 +222,31 @@ def _dataclass_specs(prefix: str, cls: type, descriptions: dict) -> tuple[ParamS
     return tuple(specs)
 
 
-PLANNER_PARAMETERS = _dataclass_specs('', PlannerConfig, {})
+PLANNER_DESCRIPTIONS = {
+    'method': 'optimiser: gd (projected gradient descent, the paper) or cem (baseline)',
+    'iterations': ('outer iterations (gd: at most; cem: exactly)', 1, 10000),
+    'learning_rate': ('gd: initial Adam step, m of control-point motion', 1e-6, 100.0),
+    'momentum': ('gd: Adam b1', 0.0, 0.999),
+    'batch': ('cem: samples per iteration (paper: 100 and 20)', 2, 100000),
+    'elite_fraction': ('cem: elite share', 0.001, 1.0),
+    'cem_init_std': ('cem: initial sigma, m', 1e-6, 100.0),
+    'seed': ('cem: PRNG seed', 0, 2 ** 31 - 1),
+    'w_theta': ('weight evening out the four tip-over margins (paper: 0.05, 0.2)', 0.0, 1e6),
+    'epsilon': ('tip-over margin below which the stability cost rises, rad', 0.0, 3.2),
+    'w_stability': ('weight of the stability cost against the kinematic one', 0.0, 1e9),
+    'w_acc': ('weight of the acceleration term of the kinematic cost', 0.0, 1e9),
+    'w_curv': ('weight of the squared-curvature term of the kinematic cost', 0.0, 1e9),
+    'use_stability': 'optimise the stability cost (false: kinematic cost only)',
+    'pose_model': 'pose predictor: paper | reduced | wheel | wheel3',
+    'warm_iterations': ('gd: Gauss-Newton iterations from the previous poses', 1, 100),
+    'detours': 'gd: lateral offsets (m) of the candidate starts besides the straight path',
+    'num_steps': ('trajectory samples K (paper: 100)', 11, 10000),
+    'dt': ('seconds between samples (paper: 0.2)', 0.001, 10.0),
+    'order': ('polynomial degree per axis (paper: 10)', 5, 30),
+    'rtol': ('gd: relative cost change of the stopping rule', 1e-12, 1.0),
+    'xtol': ('gd: coefficient step of the stopping rule, m', 1e-9, 10.0),
+}
+PLANNER_PARAMETERS = _dataclass_specs('', PlannerConfig, PLANNER_DESCRIPTIONS)
 RECEDING_PARAMETERS = _dataclass_specs('', RecedingHorizonConfig, RECEDING_DESCRIPTIONS)
 VEHICLE_PARAMETERS = _dataclass_specs('vehicle.', Vehicle, VEHICLE_DESCRIPTIONS)
 PARAMETERS = (NODE_PARAMETERS + RECEDING_PARAMETERS + TRACKING_PARAMETERS
@@ -559,7 +583,7 @@ class PlannerNode(Node):
         points = np.column_stack([xy, 0.1 * np.sin(xy[:, 0]) * np.cos(xy[:, 1])])
         terrain = fit_ridge(points, (0.0, 0.0), radius=radius,
                             num_frequencies=cfg.num_frequencies)
-        self.planner.warmup()
+        self.planner.warmup(cfg.num_frequencies)
         if self._p['publish_markers']:
             self._patch_heights(terrain)
         self._warmup_s = time.monotonic() - started
