@@ -18,14 +18,13 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
+import yaml
 from sensor_msgs.msg import PointCloud2, PointField
 
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
 from uneven_planner.sim.terrains import make_terrain
 from visualization_msgs.msg import MarkerArray
-
-pytestmark = pytest.mark.slow
 
 READY_TIMEOUT_S = 300.0  # a cold start compiles every JAX function (minutes on a busy CPU)
 LIDAR_XYZ = (0.2, -0.1, 0.6)
@@ -194,6 +193,7 @@ def _expected_attitude(grid, x, y, yaw, step=0.3):
     return math.atan(left), -math.atan(ahead)
 
 
+@pytest.mark.slow
 def test_plan_from_sensor_frame_clouds(harness):
     h = harness
     h.send_goal(GOAL)
@@ -226,6 +226,7 @@ def test_plan_from_sensor_frame_clouds(harness):
     assert local_goal.ns == 'local_goal'
 
 
+@pytest.mark.slow
 def test_cmd_vel_rate_and_motion(harness):
     h = harness
     h.cloud_frame = 'odom'
@@ -241,6 +242,7 @@ def test_cmd_vel_rate_and_motion(harness):
     assert float(h.diags[-1]['replan_latency_ms_p50']) > 0.0
 
 
+@pytest.mark.slow
 def test_stale_odometry_stops_and_recovers(harness):
     h = harness
     h.publish_odom = False
@@ -257,6 +259,7 @@ def test_stale_odometry_stops_and_recovers(harness):
     assert h.diags[-1]['status'] == 'ok'
 
 
+@pytest.mark.slow
 def test_malformed_input_is_dropped_and_the_node_lives_on(harness):
     h = harness
     dropped = int(h.diags[-1]['clouds_dropped'])
@@ -282,6 +285,7 @@ def test_malformed_input_is_dropped_and_the_node_lives_on(harness):
     assert 'bad_size' in log and 'missing_field' in log and "unknown frame 'map'" in log
 
 
+@pytest.mark.slow
 def test_sigint_exits_cleanly(harness):
     os.killpg(harness.proc.pid, signal.SIGINT)
     assert harness.proc.wait(timeout=20) == 0, harness.log.read_text()[-3000:]
@@ -297,3 +301,24 @@ def test_help_and_bad_arguments():
     done = subprocess.run(module + ['--bogus'], cwd=root, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 2 and 'unknown arguments' in done.stderr
+
+
+def _flatten(tree, prefix=''):
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            yield from _flatten(value, f'{prefix}{key}.')
+        else:
+            yield prefix + key, value
+
+
+def test_planner_yaml_lists_every_parameter_with_its_type():
+    from uneven_planner.ros.planner_node import PARAMETERS
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    with open(os.path.join(root, 'config', 'planner.yaml')) as stream:
+        values = dict(_flatten(yaml.safe_load(stream)['planner_node']['ros__parameters']))
+    declared = {spec.name: spec.default for spec in PARAMETERS}
+    assert set(values) == set(declared)
+    for name, default in declared.items():
+        assert type(values[name]) is type(default), name  # ROS parameters are strictly typed
+        if isinstance(default, list):
+            assert [type(v) for v in values[name]] == [type(v) for v in default], name
