@@ -18,13 +18,13 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
-import yaml
 from sensor_msgs.msg import PointCloud2, PointField
 
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
 from uneven_planner.sim.terrains import make_terrain
 from visualization_msgs.msg import MarkerArray
+import yaml
 
 READY_TIMEOUT_S = 300.0  # a cold start compiles every JAX function (minutes on a busy CPU)
 LIDAR_XYZ = (0.2, -0.1, 0.6)
