@@ -1,0 +1,186 @@
+"""Bi-level objective of the planner: c_r(xi) + c_s(u*(xi)) for Bernstein coefficients xi.
+
+The outer variable is xi = [c_x, c_y]. From it the basis gives positions, velocities and
+accelerations; the heading is the robust atan2(vy, vx) (flat outputs); the inner layer is the pose
+NLS (``pose.predict_poses``, implicit gradients); the centre of mass follows from the pose, and
+the force-angle margins theta_ik use the total force nu = m (g - a_k) with a_k the planar
+acceleration. The stability cost is the paper's c_s = stability_cost(theta, eps, w_theta),
+scaled by ``w_stability``; c_r is ``trajectory.kinematic_cost``.
+
+Every function is pure and jit-compatible with ``CostConfig`` static (it is frozen and hashable)
+and the terrain a pytree argument, so a planner compiles once per shape, not per terrain. The
+terrain is a ``FourierTerrain`` or, much faster, its ``pose.terrain_grid``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Optional
+
+import jax
+import jax.numpy as jnp
+from uneven_planner.core import pose as pose_model
+from uneven_planner.core.stability import com_world, stability_cost, tipover_angles
+from uneven_planner.core.trajectory import (evaluate, kinematic_cost, robust_heading,
+                                            TrajectoryBasis)
+from uneven_planner.core.vehicle import Vehicle
+
+Warm = tuple[jax.Array, jax.Array, jax.Array]
+
+
+@dataclass(frozen=True)
+class CostConfig:
+    """Weights and inner-solver options of the objective; hashable, a static jit argument.
+
+    Attributes:
+        w_acc: weight of the acceleration term of c_r (s^4 / m^2).
+        w_curv: weight of the squared-curvature term of c_r (m^2).
+        curvature_eps: regulariser of the curvature at rest (m^2 / s^2).
+        w_stability: weight of c_s against c_r.
+        w_theta: paper's w_theta, the weight of the term evening out the four margins.
+        epsilon: paper's epsilon (radians): margins below it are penalised linearly. The default
+            (30 deg) is below the Husky's smallest flat-ground margin (rear, ~40 deg), so
+            the hinge acts on tilted poses only; a "small number" as in the paper would leave
+            the hinge inactive on any terrain the Husky can climb.
+        use_stability: False drops c_s (the ``--no-stability`` plan); poses are still predicted
+            for the diagnostics only.
+        pose_model: one of ``pose.MODELS``.
+        pose_iterations: Gauss-Newton iterations of a cold start (None: the model's default).
+        min_speed: speed (m/s) below which the heading is carried over from a moving sample.
+    """
+
+    w_acc: float = 1.0
+    w_curv: float = 1.0
+    curvature_eps: float = 1e-3
+    w_stability: float = 1.0
+    w_theta: float = 0.2
+    epsilon: float = math.radians(30.0)
+    use_stability: bool = True
+    pose_model: str = 'paper'
+    pose_iterations: Optional[int] = None
+    min_speed: float = 1e-2
+
+    def __post_init__(self) -> None:
+        """Reject weights and options the objective cannot use."""
+        for name in ('w_acc', 'w_curv', 'w_stability', 'w_theta'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value < 0.0:
+                raise ValueError(f'{name} must be a non-negative number, got {value!r}')
+        for name in ('curvature_eps', 'min_speed'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ValueError(f'{name} must be a positive number, got {value!r}')
+        if not math.isfinite(self.epsilon):
+            raise ValueError(f'epsilon must be a finite number, got {self.epsilon!r}')
+        if self.pose_model not in pose_model.MODELS:
+            raise ValueError(f'unknown pose model {self.pose_model!r}; choose one of '
+                             f'{", ".join(pose_model.MODELS)}')
+        if self.pose_iterations is not None and self.pose_iterations < 1:
+            raise ValueError(f'pose_iterations must be at least 1, got {self.pose_iterations}')
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Evaluation:
+    """Everything the objective computes for one xi; a pytree (add leading axes to batch).
+
+    Attributes:
+        pos, vel, acc: (K, 2) planar positions (m), velocities (m/s), accelerations (m/s^2).
+        yaw: (K,) robust heading, radians.
+        pose: predicted poses (``pose.Pose`` with (K,) fields).
+        theta: (K, 4) force-angle margins, radians (left, rear, right, front edges).
+        kinematic: c_r.
+        stability: w_stability c_s (0 when ``use_stability`` is False).
+        total: kinematic + stability, the value the planners minimise.
+    """
+
+    pos: jax.Array
+    vel: jax.Array
+    acc: jax.Array
+    yaw: jax.Array
+    pose: pose_model.Pose
+    theta: jax.Array
+    kinematic: jax.Array
+    stability: jax.Array
+    total: jax.Array
+
+    @property
+    def min_tipover_angle_deg(self) -> jax.Array:
+        """Worst-case tip-over margin min_ik theta_ik in degrees (over the last two axes)."""
+        return jnp.degrees(jnp.min(self.theta, axis=(-2, -1)))
+
+
+def warm_start(evaluation: Evaluation) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """(z, roll, pitch), each (K,), of an evaluation's poses, to warm-start the next solve."""
+    p = evaluation.pose
+    return p.z, p.roll, p.pitch
+
+
+def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
+                vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
+                iterations: Optional[int] = None) -> Evaluation:
+    """Trajectory, poses, margins and cost terms of one xi (22,); jit- and vmap-compatible.
+
+    Args:
+        xi: Bernstein coefficients [c_x, c_y].
+        basis: the sampled basis (K samples).
+        terrain: ``FourierTerrain`` or ``pose.TerrainGrid`` in the world frame.
+        vehicle: geometry and mass.
+        config: weights and pose-model options.
+        warm: optional (z, roll, pitch) initial guesses, each (K,), for the pose NLS (e.g.
+            the previous outer iterate's poses); gradients do not flow through it.
+        iterations: Gauss-Newton iterations (None: ``config.pose_iterations``); fewer suffice
+            from a warm start.
+
+    Returns:
+        The ``Evaluation``; differentiate ``.total`` for the planner's gradient.
+    """
+    pos, vel, acc = evaluate(basis, xi)
+    travel = pos[-1] - pos[0]
+    fallback = jnp.arctan2(travel[1], travel[0])
+    yaw = robust_heading(vel, config.min_speed, fallback)
+    poses = pose_model.predict_poses(
+        terrain, vehicle, pos[:, 0], pos[:, 1], yaw, model=config.pose_model,
+        iterations=config.pose_iterations if iterations is None else iterations, warm=warm)
+    z, roll, pitch = (jnp.asarray(v, xi.dtype) for v in (poses.z, poses.roll, poses.pitch))
+    com = com_world(z, roll, pitch, yaw, pos[:, 0], pos[:, 1], vehicle)
+    accel = jnp.concatenate([acc, jnp.zeros_like(acc[:, :1])], axis=-1)
+    theta = tipover_angles(jnp.asarray(poses.contacts, xi.dtype), com, accel, vehicle.mass)
+    kinematic = kinematic_cost(basis, xi, eps=config.curvature_eps, w_acc=config.w_acc,
+                               w_curv=config.w_curv)
+    if config.use_stability:
+        stability = config.w_stability * stability_cost(theta, config.epsilon, config.w_theta)
+    else:
+        stability = jnp.zeros_like(kinematic)
+    return Evaluation(pos=pos, vel=vel, acc=acc, yaw=yaw, pose=poses, theta=theta,
+                      kinematic=kinematic, stability=stability, total=kinematic + stability)
+
+
+def total_cost(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
+               vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
+               iterations: Optional[int] = None) -> jax.Array:
+    """The scalar objective c_r + w_stability c_s of ``evaluate_xi``."""
+    return evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations).total
+
+
+def cost_and_evaluation(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
+                        vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
+                        iterations: Optional[int] = None) -> tuple[jax.Array, Evaluation]:
+    """(total, evaluation): the has_aux form for ``jax.value_and_grad``."""
+    evaluation = evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations)
+    return evaluation.total, evaluation
+
+
+def diagnostics(evaluation: Evaluation) -> dict[str, Any]:
+    """Per-step report of one evaluation as NumPy-convertible values (degrees for angles)."""
+    return {
+        'z': evaluation.pose.z,
+        'roll_deg': jnp.degrees(evaluation.pose.roll),
+        'pitch_deg': jnp.degrees(evaluation.pose.pitch),
+        'tipover_deg': jnp.degrees(evaluation.theta),
+        'min_tipover_angle_deg': evaluation.min_tipover_angle_deg,
+        'kinematic': evaluation.kinematic,
+        'stability': evaluation.stability,
+        'total': evaluation.total,
+    }

@@ -1,0 +1,232 @@
+"""The paper's outer loop: projected momentum gradient descent on the coefficients xi.
+
+Each iteration is ONE jit-compiled function (compiled once per basis, cost options and terrain
+shape): the value and the gradient of c_r + c_s at the feasible iterate xi_t, through the pose
+NLS's implicit gradients, and the optimiser's update to xi_bar_(t+1); then the projection QP
+(``projection.Projector``: OSQP set up once, only q / l / u change) gives the feasible
+xi_(t+1). Choices, measured on the ``hazard`` terrains:
+
+- Adam (optax) with b1 = ``momentum``, not plain momentum SGD: its steps are in metres of
+  control-point motion whatever the scale of the gradient, so one learning rate works on flat
+  and on steep terrain, and on c_s's hinge (whose gradient jumps where a margin crosses eps).
+  The learning rate decays (cosine) to ``final_lr_fraction`` of itself over ``iterations``,
+  which lets the step-size test stop the loop.
+- The gradient is projected onto the null space of A_eq (the boundary conditions), so Adam's
+  moments only see directions the constraints allow; OSQP then only has the bounds to enforce.
+- The pose solve of step t starts from the poses of step t - 1 with ``warm_iterations``
+  Gauss-Newton iterations (the iterates move by centimetres, so 2 reach the cold solution).
+- Start: the straight minimum-acceleration path is a local minimum on a symmetric hill or pit
+  (a small lateral shift adds roll before it removes pitch), so the descent starts from the best
+  of a fan of candidates (that path bent sideways by ``detours`` metres, and the warm start)
+  ranked by one batched, gradient-free evaluation.
+- Stopping: the relative cost change below ``rtol`` and the largest coefficient step below
+  ``xtol`` metres for ``patience`` consecutive iterations, or ``iterations``. The best feasible
+  iterate (all iterates are feasible after the projection) is returned.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Optional
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+from uneven_planner.core import costs
+from uneven_planner.core.planning_problem import PlanningProblem
+from uneven_planner.core.pose import Terrain
+from uneven_planner.core.projection import Projector
+from uneven_planner.core.trajectory import (boundary_constraints, initial_guess,
+                                            TrajectoryBasis)
+from uneven_planner.core.vehicle import Vehicle
+
+
+@dataclass(frozen=True)
+class GDSettings:
+    """Options of the projected gradient descent; hashable.
+
+    Attributes:
+        iterations: most outer iterations.
+        learning_rate: Adam's initial step, metres of coefficient motion.
+        momentum: Adam's b1 (first-moment decay).
+        final_lr_fraction: the cosine schedule's final learning rate, as a fraction.
+        rtol: relative cost change of the stopping rule.
+        xtol: largest coefficient step (metres) of the stopping rule.
+        patience: consecutive iterations both tests must hold.
+        warm_iterations: Gauss-Newton iterations of the pose solve from the previous poses.
+        detours: lateral offsets (metres, left positive) of the candidate starts besides the
+            straight path; empty for the straight path only.
+    """
+
+    iterations: int = 30
+    learning_rate: float = 0.3
+    momentum: float = 0.9
+    final_lr_fraction: float = 0.05
+    rtol: float = 1e-3
+    xtol: float = 2e-2
+    patience: int = 3
+    warm_iterations: int = 2
+    detours: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)
+
+    def __post_init__(self) -> None:
+        """Reject options the loop cannot use."""
+        if self.iterations < 1 or self.patience < 1 or self.warm_iterations < 1:
+            raise ValueError('iterations, patience and warm_iterations must be at least 1')
+        for name in ('learning_rate', 'rtol', 'xtol'):
+            value = getattr(self, name)
+            if not math.isfinite(value) or value <= 0.0:
+                raise ValueError(f'{name} must be a positive number, got {value!r}')
+        if not 0.0 <= self.momentum < 1.0:
+            raise ValueError(f'momentum must be in [0, 1), got {self.momentum!r}')
+        if not 0.0 < self.final_lr_fraction <= 1.0:
+            raise ValueError(
+                f'final_lr_fraction must be in (0, 1], got {self.final_lr_fraction!r}')
+        object.__setattr__(self, 'detours', tuple(float(d) for d in self.detours))
+
+
+@dataclass(frozen=True)
+class GDSolution:
+    """Result of one descent.
+
+    Attributes:
+        xi: (22,) best feasible coefficients found.
+        cost: its objective (with the warm-started pose solve of its iteration).
+        iterations: outer iterations run.
+        converged: whether the stopping rule held (False: ran out of iterations).
+        history: objective at every iterate, in order.
+    """
+
+    xi: np.ndarray
+    cost: float
+    iterations: int
+    converged: bool
+    history: tuple[float, ...]
+
+
+@jax.jit
+def boundary_values(basis: TrajectoryBasis,
+                    problem_values: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """(straight-path xi, b_eq) of a query packed as (start pos, vel, acc, goal), shape (4, 2)."""
+    start_pos, start_vel, start_acc, goal = problem_values
+    _, b_eq = boundary_constraints(basis, start_pos, start_vel, start_acc, goal)
+    return initial_guess(basis, start_pos, start_vel, start_acc, goal), b_eq
+
+
+def packed(problem: PlanningProblem) -> np.ndarray:
+    """(4, 2) start position, velocity, acceleration and goal of a query, for jitted code."""
+    return np.array([problem.start_pos, problem.start_vel, problem.start_acc, problem.goal_pos])
+
+
+def null_space_projector(basis: TrajectoryBasis) -> np.ndarray:
+    """(22, 22) orthogonal projector onto the null space of the boundary rows A_eq."""
+    a_eq = np.asarray(PlanningProblem((0, 0), (0, 0), (0, 0), (0, 0), (-1, -1), (1, 1))
+                      .boundary_constraints(basis)[0])
+    _, singular, vt = np.linalg.svd(a_eq)
+    null = vt[int(np.sum(singular > 1e-10 * singular[0])):].T
+    return null @ null.T
+
+
+def detour_directions(basis: TrajectoryBasis, problem: PlanningProblem) -> np.ndarray:
+    """(22,) coefficient change that bends the path left of start->goal by 1 m at most.
+
+    Moves the coefficients free of the boundary conditions (3 .. order - 3 of each axis)
+    along the unit normal of the start-goal line, with a tapered profile.
+    """
+    n = basis.order + 1
+    profile = np.zeros(n)
+    profile[3:n - 3] = 1.0
+    profile[3] = profile[n - 4] = 0.5
+    lateral = np.asarray(basis.W) @ profile
+    travel = np.subtract(problem.goal_pos, problem.start_pos)
+    length = np.hypot(*travel)
+    normal = np.array([-travel[1], travel[0]]) / length if length > 1e-9 else np.array([0., 1.])
+    return np.concatenate([normal[0] * profile, normal[1] * profile]) / lateral.max()
+
+
+class GradientPlanner:
+    """Projected Adam descent on xi for one basis, vehicle and cost; compiles once per shape."""
+
+    def __init__(self, basis: TrajectoryBasis, vehicle: Vehicle, cost: costs.CostConfig,
+                 settings: GDSettings = GDSettings(),
+                 projector: Optional[Projector] = None) -> None:
+        """Set up the optimiser, the null-space projector and the jitted step."""
+        self.basis = basis
+        self.vehicle = vehicle
+        self.cost = cost
+        self.settings = settings
+        self.projector = Projector(basis) if projector is None else projector
+        schedule = optax.cosine_decay_schedule(
+            settings.learning_rate, settings.iterations, alpha=settings.final_lr_fraction)
+        self._optimizer = optax.adam(schedule, b1=settings.momentum)
+        self._null = jnp.asarray(null_space_projector(basis))
+        self._step = jax.jit(self._step_impl)
+        self._rank = jax.jit(self._rank_impl)
+
+    def _step_impl(self, xi, opt_state, terrain, warm):
+        """Value and gradient at xi (poses warm-started), then the optimiser's xi_bar."""
+        (value, evaluation), grad = jax.value_and_grad(costs.cost_and_evaluation, has_aux=True)(
+            xi, self.basis, terrain, self.vehicle, self.cost, warm,
+            self.settings.warm_iterations)
+        grad = self._null @ grad
+        update, opt_state = self._optimizer.update(grad, opt_state, xi)
+        return xi + update, opt_state, value, costs.warm_start(evaluation)
+
+    def _rank_impl(self, candidates, terrain):
+        """Objective (NaN as +inf) and cold-start poses of a batch of candidates."""
+        evaluation = jax.vmap(lambda xi: costs.evaluate_xi(
+            xi, self.basis, terrain, self.vehicle, self.cost))(candidates)
+        total = jnp.where(jnp.isfinite(evaluation.total), evaluation.total, jnp.inf)
+        return total, costs.warm_start(evaluation)
+
+    def candidates(self, problem: PlanningProblem, b_eq: np.ndarray, straight: np.ndarray,
+                   warm: Optional[np.ndarray] = None) -> np.ndarray:
+        """Feasible candidate starts (M, 22): the straight path, its detours, the warm start."""
+        bend = detour_directions(self.basis, problem)
+        raw = [straight] + [straight + d * bend for d in self.settings.detours]
+        # A fixed count (the straight path again without a warm start): one compiled ranking.
+        raw.append(straight if warm is None else np.asarray(warm, dtype=float))
+        return np.stack([self.projector.project(xi, b_eq, problem.lower_xy, problem.upper_xy)
+                         for xi in raw])
+
+    def solve(self, terrain: Terrain, problem: PlanningProblem,
+              warm: Optional[np.ndarray] = None) -> GDSolution:
+        """Descend from the best candidate; ``warm`` (22,) is e.g. the previous plan's xi.
+
+        The warm start is re-projected onto this problem's boundary conditions and bounds,
+        so a plan from an earlier odometry state is a valid start.
+        """
+        s = self.settings
+        straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis, packed(problem)))
+        lower, upper = problem.lower_xy, problem.upper_xy
+        starts = self.candidates(problem, b_eq, straight, warm)
+        totals, poses = self._rank(jnp.asarray(starts), terrain)
+        first = int(np.argmin(np.asarray(totals)))
+        xi = starts[first]
+        pose_warm = tuple(p[first] for p in poses)
+        opt_state = self._optimizer.init(xi)
+        best_xi, best = xi, math.inf
+        history = []
+        calm = 0
+        converged = False
+        for _ in range(s.iterations):
+            xi_bar, opt_state, value, pose_warm = self._step(xi, opt_state, terrain, pose_warm)
+            value = float(value)
+            history.append(value)
+            if value < best:
+                best, best_xi = value, xi
+            xi_bar = np.asarray(xi_bar)
+            if not (math.isfinite(value) and np.all(np.isfinite(xi_bar))):
+                break
+            new = self.projector.project(xi_bar, b_eq, lower, upper)
+            step = float(np.max(np.abs(new - xi)))
+            change = (abs(history[-1] - history[-2]) / max(abs(history[-1]), 1e-12)
+                      if len(history) > 1 else math.inf)
+            calm = calm + 1 if change < s.rtol and step < s.xtol else 0
+            xi = new
+            if calm >= s.patience:
+                converged = True
+                break
+        return GDSolution(xi=best_xi, cost=best, iterations=len(history),
+                          converged=converged, history=tuple(history))
