@@ -1,0 +1,659 @@
+"""Pose predictor: z, roll and pitch of the rigid vehicle resting on the terrain model.
+
+Given the terrain f and the planar pose (x, y, yaw), the predictor solves a small non-linear
+least squares (NLS) problem for the height z of the ``base_link`` origin, roll beta and pitch
+gamma (R = Rz(yaw) Ry(pitch) Rx(roll), REP-103), and returns the four contact points and the
+least-squares residual, which says whether four-wheel contact is possible (paper's Remark 1).
+
+Sign convention, from R = Rz Ry Rx and the body z axis R e_z = Rz (sin g cos b, -sin b,
+cos g cos b): on a plane with unit normal n, written (n_f, n_l, n_z) in the yawed frame
+(forward, left, up), the vehicle rests with roll = -asin(n_l) and pitch = atan2(n_f, n_z).
+Ground rising to the vehicle's left (n_l < 0) gives a positive roll (left side up); ground
+rising ahead (n_f < 0) gives a negative pitch (nose up).
+
+Models (``model``, static):
+    ``'paper'``: the paper's form: 15 unknowns (z, beta, gamma, x_ci, y_ci, z_ci), 16 equations
+        (12 loop closure p_og + R [delta_i h, r_i w, -l] - p_oc,i, 4 terrain z_ci - f(x_ci,
+        y_ci)), Gauss-Newton with the contact blocks eliminated in closed form (the exact
+        15-unknown step, solved through a 3x3 Schur complement).
+    ``'reduced'``: loop closure substituted: 3 unknowns, 4 residuals z_ci - f(x_ci, y_ci) at
+        the body contact points p_og + R [delta_i h, r_i w, -l].
+    ``'wheel'`` (default): each wheel is a disc of radius r in the body x-z plane around its
+        hub; the residual is the disc's signed distance to the terrain's tangent plane at the
+        contact point (found by one refinement from the point under the hub), so the disc
+        touches the surface along its normal, not at a point under the hub.
+    ``'wheel3'``: one-sided contact with the wheel geometry: the four three-wheel stances are
+        solved exactly and the one whose lifted wheel does not penetrate and whose centre of
+        mass is lowest is kept (a rigid vehicle rests on three wheels on most uneven ground).
+        ``residual`` still reports the four-wheel least-squares residual.
+
+Speed: evaluating the Fourier model (2N sines and cosines per point) dominates the cost, so the
+fast path tabulates the model once per terrain fit (``terrain_grid``: values, slopes and the
+twist on a 5 cm grid, built with four matrix products) and interpolates it with C1 bicubic
+Hermite patches; every function here accepts either a ``FourierTerrain`` (exact, slow) or a
+``TerrainGrid`` (fast). Gradients w.r.t. the terrain weights flow through the grid build.
+
+Gradients: the solver's iterations are not differentiated. ``_implicit`` attaches the implicit
+function theorem's derivative of the optimality condition grad_u 1/2 ||g||^2 = 0 to the solution
+(a ``custom_jvp``, so forward and reverse mode both work), w.r.t. x, y, yaw, the terrain and the
+vehicle geometry. The residual's gradient is its partial derivative at the optimum (envelope
+theorem).
+
+Iterations: from the flat start (z from the height under the centre, roll / pitch from the
+terrain normal there) Gauss-Newton reaches 1e-10 in 4 iterations on smooth hills; the defaults
+(``DEFAULT_ITERATIONS``) leave margin, and a warm start from a neighbouring pose needs 2-3.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import functools
+from typing import Any, Optional, Union
+
+import jax
+from jax.custom_derivatives import SymbolicZero
+import jax.numpy as jnp
+
+from uneven_planner.core.terrain import FourierTerrain, height_and_gradient, PATCH_RADIUS
+from uneven_planner.core.vehicle import Vehicle
+
+MODELS = ('paper', 'reduced', 'wheel', 'wheel3')
+DEFAULT_ITERATIONS = {'paper': 6, 'reduced': 5, 'wheel': 5, 'wheel3': 5}
+STANCE_ITERATIONS = 3  # Newton iterations per three-wheel stance, from the four-wheel solution
+GRID_RESOLUTION = 0.05  # metres
+GRID_HALF_SIZE = PATCH_RADIUS + 0.5  # metres: the 7 m patch plus the wheels' reach
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Pose:
+    """Predicted pose(s) of the vehicle on the terrain; a pytree, any batch shape (...).
+
+    Attributes:
+        z: (...,) height of the ``base_link`` origin, metres.
+        roll: (...,) roll beta, radians.
+        pitch: (...,) pitch gamma, radians.
+        contacts: (..., 4, 3) world contact points in the paper's wheel order (see module doc).
+        residual: (...,) four-wheel least-squares residual, metres: sqrt of the sum of squared
+            residuals (four gaps; the 16 equations for ``'paper'``). ~0 iff four wheels touch.
+        gaps: (..., 4) signed distance of each wheel above the terrain at the returned pose
+            (vertical gap of the body contact point for ``'paper'`` and ``'reduced'``).
+        converged: (...,) whether the last solver step was below the tolerance.
+    """
+
+    z: jax.Array
+    roll: jax.Array
+    pitch: jax.Array
+    contacts: jax.Array
+    residual: jax.Array
+    gaps: jax.Array
+    converged: jax.Array
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class TerrainGrid:
+    """Terrain model tabulated on a square grid for fast C1 bicubic Hermite lookup.
+
+    Attributes:
+        table: (nx, ny, 4) node values (f, h f_x, h f_y, h^2 f_xy), node [i, j] at world
+            origin + h (i, j).
+        origin: (2,) world x, y of node [0, 0].
+        resolution: grid step h, metres.
+    """
+
+    table: jax.Array
+    origin: jax.Array
+    resolution: jax.Array
+
+
+Terrain = Union[FourierTerrain, TerrainGrid]
+
+
+@functools.partial(jax.jit, static_argnames=('resolution', 'half_size'))
+def terrain_grid(terrain: FourierTerrain, resolution: float = GRID_RESOLUTION,
+                 half_size: float = GRID_HALF_SIZE) -> TerrainGrid:
+    """Tabulate the Fourier model around its centre, exactly, with separable matrix products.
+
+    cos(w1 u + w2 v) = cos(w1 u) cos(w2 v) - sin(w1 u) sin(w2 v), so the heights, slopes and
+    twist on an n x n grid are four (n, 4N) x (4N, n) products. The Hermite interpolation error
+    is about h^4 max|f''''| / 384: < 1e-6 m at h = 5 cm for wavelengths above ~0.6 m.
+    """
+    n = int(round(2.0 * half_size / resolution)) + 1
+    dtype = terrain.a.dtype
+    h = jnp.asarray(resolution, dtype)
+    offsets = jnp.arange(n, dtype=dtype) * h - half_size
+    (w1, w2), (w3, w4) = terrain.cos_freqs.T, terrain.sin_freqs.T
+    a, b = terrain.a, terrain.b
+    c1, s1 = jnp.cos(offsets[:, None] * w1), jnp.sin(offsets[:, None] * w1)
+    c2, s2 = jnp.cos(offsets[:, None] * w2), jnp.sin(offsets[:, None] * w2)
+    c3, s3 = jnp.cos(offsets[:, None] * w3), jnp.sin(offsets[:, None] * w3)
+    c4, s4 = jnp.cos(offsets[:, None] * w4), jnp.sin(offsets[:, None] * w4)
+    right = jnp.concatenate([c2, s2, c4, s4], axis=1)  # (n, 4N), along y
+    left = jnp.stack([
+        jnp.concatenate([c1 * a, -s1 * a, s3 * b, c3 * b], axis=1),
+        h * jnp.concatenate([-s1 * a * w1, -c1 * a * w1, c3 * b * w3, -s3 * b * w3], axis=1),
+        h * jnp.concatenate([-s1 * a * w2, -c1 * a * w2, c3 * b * w4, -s3 * b * w4], axis=1),
+        h * h * jnp.concatenate([-c1 * a * w1 * w2, s1 * a * w1 * w2,
+                                 -s3 * b * w3 * w4, -c3 * b * w3 * w4], axis=1),
+    ])  # (4, n, 4N), along x
+    table = jnp.einsum('kin,jn->ijk', left, right)
+    return TerrainGrid(table=table, origin=terrain.center - half_size, resolution=h)
+
+
+def _grid_eval(table, origin, resolution, x, y, second):
+    """Bicubic Hermite height, gradient and (if ``second``) Hessian at world (x, y).
+
+    Outside the grid the border cells' polynomials are continued (the model is only trusted
+    inside the patch anyway).
+    """
+    nx, ny = table.shape[:2]
+    x, y = jnp.broadcast_arrays(x, y)
+    gx = (x - origin[0]) / resolution
+    gy = (y - origin[1]) / resolution
+    ix = jnp.clip(jnp.floor(gx), 0, nx - 2)
+    iy = jnp.clip(jnp.floor(gy), 0, ny - 2)
+    s, t = gx - ix, gy - iy
+    # One (2, 8) slice per point: x nodes i, i+1; y nodes j, j+1 with their 4 fields each.
+    start = _barrier([ix.astype(jnp.int32), 4 * iy.astype(jnp.int32)])
+    dims = jax.lax.GatherDimensionNumbers(offset_dims=(x.ndim, x.ndim + 1),
+                                          collapsed_slice_dims=(), start_index_map=(0, 1))
+    w = jax.lax.gather(table.reshape(nx, ny * 4), jnp.stack(start, axis=-1), dims, (2, 8),
+                       mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
+
+    def basis(r):
+        """Hermite value basis p1 (p0 = 1 - p1), slope basis d0, d1, their derivatives."""
+        r2 = r * r
+        return {'p1': r2 * (3.0 - 2.0 * r), 'd0': r * (1.0 - r) ** 2, 'd1': r2 * (r - 1.0),
+                'e1': 6.0 * r * (1.0 - r), 'f0': (1.0 - r) * (1.0 - 3.0 * r),
+                'f1': r * (3.0 * r - 2.0), 'g1': 6.0 - 12.0 * r, 'h0': 6.0 * r - 4.0,
+                'h1': 6.0 * r - 2.0}
+
+    bs, bt = basis(s), basis(t)
+
+    def along_t(a, k, kt):
+        """Field k (its t slope field kt) interpolated along t at x node a, and t derivatives."""
+        lo_k, hi_k, lo_t, hi_t = w[..., a, k], w[..., a, 4 + k], w[..., a, kt], w[..., a, 4 + kt]
+        out = [lo_k + bt['p1'] * (hi_k - lo_k) + bt['d0'] * lo_t + bt['d1'] * hi_t,
+               bt['e1'] * (hi_k - lo_k) + bt['f0'] * lo_t + bt['f1'] * hi_t]
+        if second:
+            out.append(bt['g1'] * (hi_k - lo_k) + bt['h0'] * lo_t + bt['h1'] * hi_t)
+        return out
+
+    z0, x0, z1, x1 = along_t(0, 0, 2), along_t(0, 1, 3), along_t(1, 0, 2), along_t(1, 1, 3)
+
+    def along_s(order, j):
+        """Combine the t-interpolants (t-derivative order j) with the s basis of ``order``."""
+        p, d0, d1 = {0: ('p1', 'd0', 'd1'), 1: ('e1', 'f0', 'f1'), 2: ('g1', 'h0', 'h1')}[order]
+        value = bs[p] * (z1[j] - z0[j]) + bs[d0] * x0[j] + bs[d1] * x1[j]
+        return value + z0[j] if order == 0 else value
+
+    h = resolution
+    out = [along_s(0, 0), along_s(1, 0) / h, along_s(0, 1) / h]
+    if second:
+        out += [along_s(2, 0) / (h * h), along_s(1, 1) / (h * h), along_s(0, 2) / (h * h)]
+    return tuple(out)
+
+
+def _is_zero(t) -> bool:
+    """Whether a custom_jvp tangent is a symbolic zero."""
+    return isinstance(t, SymbolicZero)
+
+
+@jax.custom_jvp
+def _grid_lookup(table, origin, resolution, x, y):
+    """Height and gradient from the grid; its JVP uses the analytic Hessian (one gather)."""
+    return _grid_eval(table, origin, resolution, x, y, False)
+
+
+def _grid_lookup_jvp(primals, tangents):
+    """(dz, dfx, dfy) = gradient / Hessian times (dx, dy), plus the table's linear part.
+
+    The grid resolution is a build constant and is not differentiated.
+    """
+    table, origin, resolution, x, y = primals
+    dtable, dorigin, _, dx, dy = tangents
+    z, fx, fy, fxx, fxy, fyy = _grid_eval(table, origin, resolution, x, y, True)
+    dx = jnp.zeros_like(x) if _is_zero(dx) else dx
+    dy = jnp.zeros_like(y) if _is_zero(dy) else dy
+    if not _is_zero(dorigin):
+        dx, dy = dx - dorigin[0], dy - dorigin[1]
+    tangent = [fx * dx + fy * dy, fxx * dx + fxy * dy, fxy * dx + fyy * dy]
+    if not _is_zero(dtable):
+        linear = _grid_eval(dtable, origin, resolution, x, y, False)
+        tangent = [a + b for a, b in zip(tangent, linear)]
+    return (z, fx, fy), tuple(tangent)
+
+
+_grid_lookup.defjvp(_grid_lookup_jvp, symbolic_zeros=True)
+
+
+def surface(terrain: Terrain, x: jax.Array,
+            y: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Height and gradient (z, dz/dx, dz/dy) of either terrain representation."""
+    if isinstance(terrain, TerrainGrid):
+        return _grid_lookup(terrain.table, terrain.origin, terrain.resolution, x, y)
+    return height_and_gradient(terrain, x, y)
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class _Geometry:
+    """Vehicle geometry as arrays, so a new vehicle does not recompile the solver."""
+
+    contact: jax.Array  # (3, 4) paper's [delta_i h, r_i w, -l] in base_link, per component
+    wheel: jax.Array  # (3, 4) wheel centres in base_link
+    radius: jax.Array
+    com: jax.Array  # (3,)
+
+
+@functools.lru_cache(maxsize=32)
+def _geometry(vehicle: Vehicle, dtype: Any) -> _Geometry:
+    """Vehicle geometry in ``dtype``, cached per vehicle."""
+    return _Geometry(contact=jnp.asarray(vehicle.contact_offsets().T, dtype),
+                     wheel=jnp.asarray(vehicle.wheel_centers().T, dtype),
+                     radius=jnp.asarray(vehicle.wheel_radius, dtype),
+                     com=jnp.asarray(vehicle.com, dtype))
+
+
+def _barrier(values):
+    """Materialise values that several kernels consume, once (a tuple of same-shape arrays).
+
+    XLA's CPU fusion otherwise recomputes cheap-looking producers (sines, the Hermite
+    polynomials, the gather indices) inside every consumer kernel and for every element the
+    consumer reads: that made an iteration ~5x slower. A reduction is not fused into its
+    consumers, so the values go through one (sum of the value and a zero): ``optimization_
+    barrier`` does not survive XLA's CPU pipeline.
+    """
+    values = tuple(jnp.broadcast_arrays(*values))
+    stacked = jnp.stack(values + tuple(jnp.zeros_like(v) for v in values), axis=-1)
+    summed = jnp.sum(stacked.reshape(stacked.shape[:-1] + (2, len(values))), axis=-2)
+    return tuple(summed[..., i] for i in range(len(values)))
+
+
+# The solver works per pose on tuples of component arrays (a 3-vector is (x, y, z), each of
+# shape (4,) across the wheels, or scalars), so that every operation is elementwise: XLA then
+# fuses an iteration into a few kernels, where stacked 3x3 matrices and batched tiny matrix
+# products cost a kernel and a memory round trip each.
+
+def _trig(yaw, roll, pitch):
+    """(cos, sin) of yaw, roll and pitch, computed once (see ``_barrier``)."""
+    ca, sa, cb, sb, cg, sg = _barrier(
+        [jnp.cos(yaw), jnp.sin(yaw), jnp.cos(roll), jnp.sin(roll), jnp.cos(pitch),
+         jnp.sin(pitch)])
+    return (ca, sa), (cb, sb), (cg, sg)
+
+
+def _rotate(trig, o):
+    """R o with R = Rz(yaw) Ry(pitch) Rx(roll), for a body vector o = (ox, oy, oz)."""
+    (ca, sa), (cb, sb), (cg, sg) = trig
+    ox, oy, oz = o
+    v1y = cb * oy - sb * oz
+    v1z = sb * oy + cb * oz
+    v2x = cg * ox + sg * v1z
+    return ca * v2x - sa * v1y, sa * v2x + ca * v1y, cg * v1z - sg * ox
+
+
+def rotation(yaw: jax.Array, roll: jax.Array, pitch: jax.Array) -> jax.Array:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), shape (..., 3, 3): base_link to world."""
+    trig = _trig(yaw, roll, pitch)
+    one, zero = jnp.ones_like(yaw), jnp.zeros_like(yaw)
+    columns = [_rotate(trig, e) for e in ((one, zero, zero), (zero, one, zero),
+                                          (zero, zero, one))]
+    return jnp.stack([jnp.stack(c, axis=-1) for c in columns], axis=-1)
+
+
+def _vdot(a, b):
+    """Inner product of component tuples."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _wsum(a):
+    """Sum over the four wheels by explicit additions (they fuse; a reduction would not)."""
+    return a[..., 0] + a[..., 1] + a[..., 2] + a[..., 3]
+
+
+def _solve3(a, b):
+    """Solve a 3x3 system (nested tuples of rows, or an array) by Cramer's rule."""
+    c0 = _cross(a[1], a[2])
+    c1 = _cross(a[2], a[0])
+    c2 = _cross(a[0], a[1])
+    det = _vdot(a[0], c0)
+    return tuple((b[0] * c0[k] + b[1] * c1[k] + b[2] * c2[k]) / det for k in range(3))
+
+
+def _cross(a, b):
+    """Cross product of component tuples."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+# Residuals per pose. theta = (terrain, geometry, x, y, yaw); u = (z, roll, pitch) as scalars.
+
+def _world(u, theta, points):
+    """World positions of body points (components of shape (4,)) at pose u, and the trig."""
+    _, _, x, y, yaw = theta
+    trig = _trig(yaw, u[1], u[2])
+    wx, wy, wz = _rotate(trig, tuple(points))
+    return (x + wx, y + wy, u[0] + wz), trig
+
+
+def _reduced_gaps(u, theta):
+    """Vertical gap z_ci - f(x_ci, y_ci) of the body contact points."""
+    terrain, geometry = theta[:2]
+    c, _ = _world(u, theta, geometry.contact)
+    return c[2] - surface(terrain, c[0], c[1])[0]
+
+
+def _wheel_contact(u, theta, refinements=1):
+    """Signed distance of each wheel disc to the terrain, and the disc's contact point.
+
+    For a disc with centre c, radius r and axle a touching a surface with normal n, the contact
+    is c - r m / |m| with m = n - (n.a) a (the normal projected onto the wheel plane). The
+    normal is taken at the body contact point c - r R e_z, then ``refinements`` times at the
+    contact point found; the gap is the disc's signed distance to the tangent plane there. That
+    distance is stationary in the tangent point, so its error is second order in the remaining
+    contact-point error (see the tests for its size).
+    """
+    terrain, geometry = theta[:2]
+    c, trig = _world(u, theta, geometry.wheel)
+    zero, one = jnp.zeros_like(u[0]), jnp.ones_like(u[0])
+    axle = _rotate(trig, (zero, one, zero))
+    up = _rotate(trig, (zero, zero, one))
+    radius = geometry.radius
+    q = tuple(c[k] - radius * up[k] for k in range(3))
+    for step in range(refinements + 1):
+        zq, dzdx, dzdy = surface(terrain, q[0], q[1])
+        normal = (-dzdx, -dzdy, jnp.ones_like(dzdx))  # unnormalised
+        along = _vdot(normal, axle)
+        in_plane = tuple(normal[k] - along * axle[k] for k in range(3))
+        length = jnp.sqrt(_vdot(in_plane, in_plane))
+        contact = tuple(c[k] - radius * in_plane[k] / length for k in range(3))
+        if step < refinements:
+            q = contact
+    to_centre = (c[0] - q[0], c[1] - q[1], c[2] - zq)
+    gap = (_vdot(normal, to_centre) - radius * length) / jnp.sqrt(_vdot(normal, normal))
+    return gap, contact
+
+
+def _wheel_gaps(u, theta):
+    """Signed distance of each wheel disc to the terrain."""
+    return _wheel_contact(u, theta)[0]
+
+
+def _paper_residuals(u, theta):
+    """The paper's 16 equations for u = (z, roll, pitch, x_c (4), y_c (4), z_c (4))."""
+    terrain, geometry = theta[:2]
+    body, _ = _world((u[0], u[1], u[2]), theta, geometry.contact)
+    contacts = u[3:].reshape(3, 4)
+    ground = contacts[2] - surface(terrain, contacts[0], contacts[1])[0]
+    return jnp.concatenate([body[k] - contacts[k] for k in range(3)] + [ground])
+
+
+_GAPS = {'reduced': _reduced_gaps, 'wheel': _wheel_gaps, 'wheel3': _wheel_gaps}
+
+
+def _residual_vector(model, u, theta, mask):
+    """Residual vector of ``model`` at the array u, the wheel residuals weighted by ``mask``."""
+    if model == 'paper':
+        return _paper_residuals(u, theta)
+    return _GAPS[model]((u[0], u[1], u[2]), theta) * mask
+
+
+def _optimality(model, u, theta, mask):
+    """grad_u 1/2 ||g||^2 = J^T g, the condition the implicit gradients differentiate."""
+    g, pullback = jax.vjp(lambda v: _residual_vector(model, v, theta, mask), u)
+    return pullback(g)[0]
+
+
+def _columns(fun, u):
+    """fun(u) and its three partial derivatives, by forward mode w.r.t. one scalar each."""
+    value = fun(u)
+    columns = []
+    for i in range(3):
+        def partial(a, i=i):
+            return fun(tuple(a if j == i else u[j] for j in range(3)))
+        columns.append(jax.jvp(partial, (u[i],), (jnp.ones_like(u[i]),))[1])
+    return value, columns
+
+
+def _gn_step(gaps, u, theta, mask):
+    """One Gauss-Newton step of a 3-unknown model: (J^T J) d = J^T g in closed form."""
+    g, jac = _columns(lambda v: gaps(v, theta) * mask, u)
+    normal = tuple(tuple(_wsum(jac[i] * jac[j]) for j in range(3)) for i in range(3))
+    d = _solve3(normal, tuple(_wsum(jac[i] * g) for i in range(3)))
+    return tuple(u[i] - d[i] for i in range(3))
+
+
+def _paper_step(state, theta):
+    """The exact Gauss-Newton step of the 15-unknown paper form.
+
+    The contact unknowns enter the normal equations block-diagonally (D_i = I + t_i t_i^T with
+    t_i = (-f_x, -f_y, 1)), so they are eliminated in closed form: with P_i = d(body_i)/d(z,
+    beta, gamma), q_i = P_i^T t_i and s_i = 1 + |t_i|^2, the pose step solves
+    (sum q q^T / s) dv = -sum q (t.L + T) / s and each contact step follows from dv.
+    """
+    terrain, geometry = theta[:2]
+    v, contacts = state[:3], state[3:]
+    body, p = _columns(lambda w: _world(w, theta, geometry.contact)[0], v)
+    f, dzdx, dzdy = surface(terrain, contacts[0], contacts[1])
+    loop = tuple(body[k] - contacts[k] for k in range(3))
+    ground = contacts[2] - f
+    t = (-dzdx, -dzdy, jnp.ones_like(f))
+    s = 1.0 + _vdot(t, t)
+    q = [_vdot(p[i], t) for i in range(3)]
+    normal = tuple(tuple(_wsum(q[i] * q[j] / s) for j in range(3)) for i in range(3))
+    weight = (_vdot(t, loop) + ground) / s
+    dv = _solve3(normal, tuple(-_wsum(q[i] * weight) for i in range(3)))
+    e = tuple(loop[k] - t[k] * ground + sum(p[i][k] * dv[i] for i in range(3))
+              for k in range(3))
+    te = _vdot(t, e) / s
+    return (tuple(v[i] + dv[i] for i in range(3))
+            + tuple(contacts[k] + e[k] - t[k] * te for k in range(3)))
+
+
+@functools.partial(jax.custom_jvp, nondiff_argnums=(0,))
+def _implicit(model, u, theta, mask):
+    """Identity on a converged solution u; its derivative is the implicit function theorem's.
+
+    With F(u, theta) = J^T g = 0 at the optimum, du = -(dF/du)^-1 (dF/dtheta) dtheta, where
+    dF/du is the full Hessian of 1/2 ||g||^2 (second-order terms included, since the residual
+    need not vanish). Only the inputs with non-zero tangents are differentiated.
+    """
+    return u
+
+
+def _implicit_jvp(model, primals, tangents):
+    """Forward-mode rule of ``_implicit``; reverse mode transposes it."""
+    u, theta, mask = primals
+    leaves, treedef = jax.tree.flatten(theta)
+    dleaves = treedef.flatten_up_to(tangents[1])
+    active = [i for i, d in enumerate(dleaves) if not isinstance(d, SymbolicZero)]
+    if not active:
+        return u, jnp.zeros_like(u)
+
+    def condition(values):
+        full = list(leaves)
+        for i, value in zip(active, values):
+            full[i] = value
+        return _optimality(model, u, treedef.unflatten(full), mask)
+
+    hessian = jax.jacfwd(lambda v: _optimality(model, v, theta, mask))(u)
+    _, dcond = jax.jvp(condition, ([leaves[i] for i in active],),
+                       ([dleaves[i] for i in active],))
+    if model == 'paper':
+        return u, -jnp.linalg.solve(hessian, dcond)
+    return u, -jnp.stack(_solve3(hessian, dcond))
+
+
+_implicit.defjvp(_implicit_jvp, symbolic_zeros=True)
+
+
+def _tolerance(dtype: Any) -> float:
+    """Step size below which the solver counts as converged (metres / radians)."""
+    return 1e-6 if jnp.finfo(dtype).bits == 64 else 1e-5
+
+
+def _safe_norm(g: jax.Array) -> jax.Array:
+    """Euclidean norm with a finite (zero) gradient at zero."""
+    sq = jnp.sum(g * g)
+    positive = sq > 0
+    return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
+
+
+def _flat_start(theta):
+    """Initial guess: the body on the tangent plane under its centre."""
+    terrain, geometry, x, y, yaw = theta
+    f, dzdx, dzdy = surface(terrain, x, y)
+    ca, sa = jnp.cos(yaw), jnp.sin(yaw)
+    forward = -(ca * dzdx + sa * dzdy)  # unnormalised normal (forward, left, 1)
+    left = sa * dzdx - ca * dzdy
+    scale = jnp.sqrt(1.0 + dzdx * dzdx + dzdy * dzdy)
+    roll = jnp.arctan2(-left, jnp.sqrt(forward * forward + 1.0))
+    pitch = jnp.arctan2(forward, 1.0)
+    return f - geometry.contact[2, 0] * scale, roll, pitch
+
+
+def _iterate(step, u, iterations):
+    """Run ``iterations`` solver steps on the tuple u; returns u and the last step's size."""
+    last = jnp.full((), jnp.inf, u[0].dtype)
+    for _ in range(iterations):
+        new = step(u)
+        last = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(a - b)) for a, b in zip(new, u)])
+        u = new
+    return u, last
+
+
+def _predict_one(model, iterations, unrolled, theta, warm):
+    """Pose of one planar pose; theta = (terrain, geometry, x, y, yaw).
+
+    With ``unrolled`` the solver's iterations are differentiated instead of the optimality
+    condition (slower; a reference for the implicit gradients).
+    """
+    terrain, geometry, _, _, yaw = theta
+    dtype = geometry.radius.dtype
+    tol = _tolerance(dtype)
+    fixed = theta if unrolled else jax.lax.stop_gradient(theta)
+    start = _flat_start(fixed) if warm is None else (warm[0], warm[1], warm[2])
+    if not unrolled:
+        start = jax.lax.stop_gradient(start)
+    ones = jnp.ones(4, dtype)
+    mask = ones
+    if model == 'paper':
+        body, _ = _world(start, fixed, geometry.contact)
+        ground = surface(terrain, body[0], body[1])[0]
+        state, last = _iterate(lambda s: _paper_step(s, fixed),
+                               start + (body[0], body[1], ground), iterations)
+        u = jnp.concatenate([jnp.stack(state[:3])] + list(state[3:]))
+        four = u
+    else:
+        gaps = _GAPS[model]
+        state, last = _iterate(lambda v: _gn_step(gaps, v, fixed, ones), start, iterations)
+        u = four = jnp.stack(state)
+    converged = last < tol
+    if model == 'wheel3':
+        masks = 1.0 - jnp.eye(4, dtype=dtype)
+        stances, lasts = jax.vmap(lambda m: _iterate(
+            lambda v: _gn_step(_wheel_gaps, v, fixed, m), state, STANCE_ITERATIONS))(masks)
+        lifted = jnp.diagonal(jax.vmap(lambda v: _wheel_gaps(v, fixed))(stances))
+        com_z = stances[0] + _rotate(_trig(yaw, stances[1], stances[2]), tuple(geometry.com))[2]
+        valid = lifted >= -10.0 * tol
+        choice = jnp.where(jnp.any(valid), jnp.argmin(jnp.where(valid, com_z, jnp.inf)),
+                           jnp.argmax(lifted))
+        u = jnp.stack([s[choice] for s in stances])
+        mask = masks[choice]
+        converged = converged & (lasts[choice] < tol)
+    if not unrolled:
+        u = _implicit(model, jax.lax.stop_gradient(u), theta, mask)
+        four = jax.lax.stop_gradient(four)  # the residual's gradient is its partial derivative
+    residual = _safe_norm(_residual_vector(model, four, theta, ones))
+    pose = (u[0], u[1], u[2])
+    if model == 'paper':
+        contacts = jnp.stack([u[3:7], u[7:11], u[11:15]], axis=-1)
+        gaps = _reduced_gaps(pose, theta)
+    elif model == 'reduced':
+        contacts = jnp.stack(_world(pose, theta, geometry.contact)[0], axis=-1)
+        gaps = _reduced_gaps(pose, theta)
+    else:
+        gaps, contacts = _wheel_contact(pose, theta)
+        contacts = jnp.stack(contacts, axis=-1)
+    return Pose(z=u[0], roll=u[1], pitch=u[2], contacts=contacts, residual=residual,
+                gaps=gaps, converged=converged)
+
+
+def _terrain_dtype(terrain: Terrain) -> Any:
+    """The float dtype the terrain is stored in; the predictor computes in it."""
+    return (terrain.table if isinstance(terrain, TerrainGrid) else terrain.a).dtype
+
+
+def _warm_start(warm, dtype):
+    """(..., 3) array of (z, roll, pitch) from a Pose, a tuple or None."""
+    if warm is None:
+        return None
+    if isinstance(warm, Pose):
+        warm = (warm.z, warm.roll, warm.pitch)
+    return jnp.stack(jnp.broadcast_arrays(*[jnp.asarray(w, dtype) for w in warm]), axis=-1)
+
+
+@functools.partial(jax.jit, static_argnames=('model', 'iterations', 'unrolled'))
+def _predict_single(terrain, geometry, x, y, yaw, warm, model, iterations, unrolled):
+    """Jitted single-pose prediction."""
+    return _predict_one(model, iterations, unrolled, (terrain, geometry, x, y, yaw), warm)
+
+
+@functools.partial(jax.jit, static_argnames=('model', 'iterations', 'unrolled'))
+def _predict_batch(terrain, geometry, x, y, yaw, warm, model, iterations, unrolled):
+    """Jitted prediction vmapped over the broadcast batch shape of x, y, yaw."""
+    x, y, yaw = jnp.broadcast_arrays(x, y, yaw)
+    shape = x.shape
+    flat = [v.reshape(-1) for v in (x, y, yaw)]
+    if warm is not None:
+        warm = jnp.broadcast_to(warm, shape + (3,)).reshape(-1, 3)
+
+    def one(xi, yi, yawi, wi):
+        return _predict_one(model, iterations, unrolled, (terrain, geometry, xi, yi, yawi), wi)
+
+    poses = jax.vmap(one, in_axes=(0, 0, 0, None if warm is None else 0))(*flat, warm)
+    return jax.tree.map(lambda a: a.reshape(shape + a.shape[1:]), poses)
+
+
+def _check(model: str, iterations: Optional[int]) -> int:
+    """Validate the static options; returns the iteration count."""
+    if model not in MODELS:
+        raise ValueError(f'unknown pose model {model!r}; choose one of {", ".join(MODELS)}')
+    iterations = DEFAULT_ITERATIONS[model] if iterations is None else int(iterations)
+    if iterations < 1:
+        raise ValueError(f'iterations must be at least 1, got {iterations}')
+    return iterations
+
+
+def predict_pose(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array,
+                 yaw: jax.Array, *, model: str = 'wheel', iterations: Optional[int] = None,
+                 warm: Any = None, unrolled: bool = False) -> Pose:
+    """Pose of the vehicle at one planar pose (x, y, yaw), in the terrain's dtype.
+
+    ``terrain`` is a ``FourierTerrain`` (exact) or its ``terrain_grid`` (fast); ``warm`` is a
+    previous ``Pose`` or (z, roll, pitch) (then 2-3 iterations suffice). Differentiable w.r.t.
+    x, y, yaw, the terrain and through implicit gradients; ``unrolled`` differentiates the
+    iterations instead (a slower reference).
+    """
+    iterations = _check(model, iterations)
+    dtype = _terrain_dtype(terrain)
+    x, y, yaw = (jnp.asarray(v, dtype) for v in (x, y, yaw))
+    warm = _warm_start(warm, dtype)
+    return _predict_single(terrain, _geometry(vehicle, dtype), x, y, yaw, warm,
+                           model=model, iterations=iterations, unrolled=bool(unrolled))
+
+
+def predict_poses(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array,
+                  yaw: jax.Array, *, model: str = 'wheel', iterations: Optional[int] = None,
+                  warm: Any = None, unrolled: bool = False) -> Pose:
+    """Poses for a batch of planar poses; x, y, yaw (and warm) broadcast to a shape (...).
+
+    Options as for ``predict_pose``; one compilation per model, iteration count and shape.
+    """
+    iterations = _check(model, iterations)
+    dtype = _terrain_dtype(terrain)
+    x, y, yaw = (jnp.asarray(v, dtype) for v in (x, y, yaw))
+    warm = _warm_start(warm, dtype)
+    return _predict_batch(terrain, _geometry(vehicle, dtype), x, y, yaw, warm,
+                          model=model, iterations=iterations, unrolled=bool(unrolled))
