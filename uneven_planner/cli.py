@@ -101,6 +101,49 @@ def _cmd_validate_pose(args: argparse.Namespace) -> None:
             for key, s in summary.items()))
 
 
+def _planner_config(args: argparse.Namespace):
+    from dataclasses import replace
+
+    from uneven_planner.core.planner import PlannerConfig
+    config = PlannerConfig(method=args.method, use_stability=not args.no_stability)
+    if args.batch is not None:
+        if args.batch < 2:
+            raise UserError(f'--batch must be at least 2, got {args.batch}')
+        config = replace(config, batch=args.batch)
+    if args.w_theta is not None:
+        if not args.w_theta >= 0.0:
+            raise UserError(f'--w-theta must be a non-negative number, got {args.w_theta}')
+        config = replace(config, w_theta=args.w_theta)
+    return replace(config, seed=args.seed)
+
+
+def _cmd_plan(args: argparse.Namespace) -> None:
+    from uneven_planner.core.planner import plan_result_to_json
+    from uneven_planner.core.terrain_file import load_terrain
+    from uneven_planner.experiments.planning import compiled_planner, plan_query, Query
+    grid = load_terrain(args.terrain)
+    start = args.start[:2]
+    query = Query(start=start, goal=args.goal, center=args.center or start)
+    config = _planner_config(args)
+    planner = compiled_planner(config)
+    result, terrain = plan_query(planner, grid, query)
+    payload = plan_result_to_json(result)
+    payload.update({'terrain': args.terrain, 'start': list(args.start), 'goal': list(args.goal),
+                    'center': list(query.center), 'config': _jsonable(config)})
+    write_json(args.out, payload)
+    if args.plot:
+        from uneven_planner.plots import plot_plan
+        plot_plan(result, grid, args.plot, terrain=terrain, center=query.center)
+    print(f'wrote {args.out}: {config.method}, min tip-over angle '
+          f'{result.min_tipover_angle_deg:.1f} deg, {result.iterations} iterations, '
+          f'solve {1e3 * result.solve_time_s:.0f} ms (compile {result.compile_time_s:.1f} s)')
+
+
+def _jsonable(config) -> dict:
+    from dataclasses import asdict
+    return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}
+
+
 def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out: str,
              plot: str | None, bag: str | None) -> dict:
     from uneven_planner.ros.sim_run import run_sim, SimRun
@@ -174,6 +217,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, metavar='RESULT.json')
     p.add_argument('--plot', default=None, metavar='RESULT.png', help='error box plots')
     p.set_defaults(func=_cmd_validate_pose)
+
+    p = sub.add_parser('plan', help='plan a stable trajectory on a terrain file')
+    p.add_argument('--terrain', required=True, metavar='FILE.npz')
+    p.add_argument('--start', required=True, type=parse_xyyaw, metavar='X,Y,YAW')
+    p.add_argument('--goal', required=True, type=parse_xy, metavar='X,Y')
+    p.add_argument('--center', type=parse_xy, default=None, metavar='X,Y',
+                   help='patch centre (default: the start)')
+    p.add_argument('--method', choices=('gd', 'cem'), default='gd')
+    p.add_argument('--batch', type=int, default=None, help='CEM batch size (default 100)')
+    p.add_argument('--no-stability', action='store_true', help='kinematic cost only')
+    p.add_argument('--w-theta', type=float, default=None, help='paper: 0.2 or 0.05')
+    p.add_argument('--seed', type=int, default=0, help='CEM seed')
+    p.add_argument('--out', required=True, metavar='RESULT.json')
+    p.add_argument('--plot', default=None, metavar='RESULT.png')
+    p.set_defaults(func=_cmd_plan)
 
     p = sub.add_parser('sim', help='closed loop: sim and planner nodes over ROS 2 topics')
     p.add_argument('--terrain', required=True, metavar='FILE.npz')
