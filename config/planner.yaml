@@ -13,7 +13,7 @@ planner_node:
     lidar_rpy: [0.0, 0.0, 0.0]      # LiDAR orientation in base_link, rad, R = Rz Ry Rx
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
     control_rate_hz: 25.0           # cmd_vel rate, steady clock (20 at least)
-    replan_period_s: 1.0            # ROS-time seconds between planning cycles
+    replan_period_s: 1.0            # ROS-time s between cycles (check inputs, re-plan if due)
     map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
     cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time
     max_cloud_points: 500000        # larger clouds are dropped
@@ -46,7 +46,9 @@ planner_node:
     safety_horizon_s: 10.0          # s of each plan that are checked (all of a final plan)
 
     # --- re-planning ---------------------------------------------------------------------
-    replan_lead_s: 0.3              # s, a new plan takes over this long after its cycle began
+    replan_lead_s: 0.3              # s, least lead: a new plan takes over this long after its
+                                    # cycle began (more: the median of recent replan latencies)
+    replan_remaining_s: 10.0        # s, keep a plan to a local goal until this much remains
     max_tracking_error: 0.75        # m, farther from the reference: plan from odometry
     refit_distance: 0.5             # m, re-use the fit this close when no cloud came
     accel_time_constant_s: 0.3      # s, low-pass of the odometry acceleration estimate

@@ -125,42 +125,63 @@ def feed(rh, grid, robot, now):
     rh.on_cloud(grid_cloud(grid, (state.x, state.y)), now)
 
 
-def test_drives_to_a_far_goal_through_local_goals_and_stops(terrain_grid):
-    planner = KinematicPlanner()
-    rh = make_rh(planner)
-    robot = Robot(terrain_grid, -5.0, -1.0, yaw=0.3)
-    goal = (5.0, 1.0)
+def drive(rh, grid, robot, goal, limit_s=120.0):
+    """Close the loop in simulated time; return the cycle reports, stopping once reached."""
     rh.set_goal(goal, 0.0)
-    dt, now, reports, statuses = 0.05, 0.0, [], []
-    while now < 120.0:
+    dt, now, reports = 0.05, 0.0, []
+    while now < limit_s:
         if round(now / dt) % 10 == 0:  # clouds at 2 Hz
-            feed(rh, terrain_grid, robot, now)
+            feed(rh, grid, robot, now)
         else:
             rh.on_odom(robot.state(), now)
         if round(now / dt) % 40 == 0:  # re-plan every 2 s
             reports.append(rh.cycle(now))
         v, omega, status = rh.command(now)
-        statuses.append(status.reason)
         if status.reason == 'reached':
             break
-        assert status.reason in ('ok', 'planning'), status
+        assert status.reason in ('ok', 'planning'), (now, status)
         robot.step(v, omega, dt)
         now += dt
-    assert statuses[-1] == 'reached', (now, reports[-1])
-    assert math.hypot(robot.x - goal[0], robot.y - goal[1]) <= 0.3
+    assert math.hypot(robot.x - goal[0], robot.y - goal[1]) <= 0.3, (now, reports[-1])
+    assert rh.command(now + dt)[:2] == (0.0, 0.0)
+    return reports
+
+
+def test_drives_to_a_far_goal_through_local_goals_and_stops(terrain_grid):
+    planner = KinematicPlanner()
+    rh = make_rh(planner)
+    reports = drive(rh, terrain_grid, Robot(terrain_grid, -5.0, -1.0, yaw=0.3), (5.0, 1.0))
     planned = [r for r in reports if r.planned]
     local = [r for r in planned if not r.is_final]
-    assert len(local) >= 3 and planned[-1].is_final
-    for report in local:  # local goals lie in the planner's box, on observed ground
-        problem = planner.problems[reports.index(report)]
+    assert len(local) >= 2 and planned[-1].is_final
+    assert len(planner.problems) == len(planned)  # skipped cycles ask the planner nothing
+    for report, problem in zip(planned, planner.problems):
+        if report.is_final:
+            continue  # local goals lie in the planner's box, on observed ground
         assert problem.goal_pos == pytest.approx(report.local_goal)
         assert all(problem.lower_xy[i] <= report.local_goal[i] <= problem.upper_xy[i]
                    for i in range(2))
         assert report.coverage > 0.9
     assert all(w is not None for w in planner.warms[1:len(local)])  # warm-started re-plans
-    assert rh.command(now + 0.05)[:2] == (0.0, 0.0)
     stats = rh.latency_ms()
     assert rh.replans == len(planned) and 0.0 < stats['p50'] <= stats['p95'] <= stats['max']
+
+
+@pytest.mark.slow
+def test_real_planner_closes_the_loop_on_hills(terrain_grid):
+    from uneven_planner.core.planner import Planner, PlannerConfig
+    planner = Planner(PlannerConfig(), VEHICLE)
+    planner.warmup()
+    # Latencies are wall time, the loop's clock is simulated: no lead from them here.
+    rh = RecedingHorizonPlanner(planner, VEHICLE, clock=lambda: 0.0)
+    reports = drive(rh, terrain_grid, Robot(terrain_grid, -5.0, -1.0, yaw=0.3), (5.0, 1.0))
+    planned = [r for r in reports if r.planned]
+    assert len([r for r in planned if not r.is_final]) >= 2 and planned[-1].is_final
+    assert all(r.result.ok and r.min_tipover_deg >= 10.0 for r in planned)
+    for report in planned:  # the predicted z follows the ground under the plan
+        pos, z = report.result.pos, report.result.poses.z
+        ground = terrain_grid.height_at(pos[:, 0], pos[:, 1]) + VEHICLE.base_link_height
+        assert np.max(np.abs(z - ground)) < 0.08
 
 
 def started(grid, **config):
@@ -307,7 +328,7 @@ def test_unsafe_only_counts_within_the_safety_horizon(terrain_grid):
 
 
 def test_replan_continues_from_the_reference_state(terrain_grid):
-    rh, robot, planner = started(terrain_grid, replan_lead_s=0.4)
+    rh, robot, planner = started(terrain_grid, replan_lead_s=0.4, replan_remaining_s=100.0)
     rh.set_goal((9.0, 0.0), 10.0)
     first = rh.cycle(10.0)
     assert first.planned and not first.is_final
@@ -340,8 +361,8 @@ def test_lead_follows_recent_replan_latencies(terrain_grid):
     clock = FakeClock()
     planner = KinematicPlanner()
     planner.clock, planner.delay = clock, 0.8
-    rh = RecedingHorizonPlanner(planner, VEHICLE, RecedingHorizonConfig(replan_lead_s=0.3),
-                                clock=clock)
+    config = RecedingHorizonConfig(replan_lead_s=0.3, replan_remaining_s=100.0)
+    rh = RecedingHorizonPlanner(planner, VEHICLE, config, clock=clock)
     feed(rh, terrain_grid, Robot(terrain_grid, 0.0, 0.0), 10.0)
     rh.set_goal((9.0, 0.0), 10.0)
     assert rh.cycle(10.0).start_time == 10.0  # from odometry: no lead
@@ -355,6 +376,26 @@ def test_lead_follows_recent_replan_latencies(terrain_grid):
         rh.command(now)
         starts.append(rh.cycle(now).start_time - now)
     assert starts == pytest.approx([0.8, 0.8, 0.45])  # medians of the recent latencies
+
+
+def test_a_plan_to_a_local_goal_is_kept_until_its_end_nears(terrain_grid):
+    rh, robot, planner = started(terrain_grid)
+    rh.set_goal((9.0, 0.0), 10.0)
+    first = rh.cycle(10.0)
+    assert first.planned and not first.is_final
+    now, count = 10.0, len(planner.problems)
+    while now < 19.9:
+        v, omega, _ = rh.command(now)
+        robot.step(v, omega, 0.05)
+        now += 0.05
+        feed(rh, terrain_grid, robot, now)
+        if round(now / 0.05) % 20 == 0:
+            report = rh.cycle(now)
+            assert not report.planned and report.status.reason == 'ok'
+            assert 'following' in report.status.message
+    assert len(planner.problems) == count
+    report = rh.cycle(now + 0.1)  # less than 10 s of the 19.8 s plan left
+    assert report.planned and len(planner.problems) == count + 1
 
 
 def test_far_from_the_reference_plans_from_odometry(terrain_grid):

@@ -20,9 +20,13 @@ Decisions the paper leaves open:
   goal that does and whose fitted slope is at most ``max_goal_slope_deg``, not a point on the
   straight ray (``nav.local_goal``): behind a hill or a ditch the ray's last observed point
   is on its near flank, and the plan would have to climb it.
-- Once a plan ends at the goal itself it is followed to the end (re-planning each cycle would
-  stretch the rest of the way over a new 19.8 s horizon, and the goal would recede); the
-  robot re-plans only if it strays from it.
+- A plan is followed until only ``replan_remaining_s`` (10 s) of it remain, and a plan to the
+  goal itself to its end; the robot re-plans earlier only if it strays from it. Re-planning
+  every cycle stalls the robot: the horizon is a fixed 19.8 s and the cost sums per sample,
+  so each new plan lingers near its start, where the margins are known to be good, and
+  saves its speed for later (measured with the gradient planner on ``hills`` seed 3: 1.5 m
+  in 150 s when re-planning each second, the 10 m goal in 48 s with the default; 45 s on
+  ``hazard``). This is the paper's own suggestion: fit and plan over a stretch, then drive.
 - The robot's own footprint is added to the map from the odometry pose (its wheels stand on
   the ground there): a LiDAR on a mast does not see the ~2 m around itself, and the ridge fit
   is unconstrained in that blind disc otherwise.
@@ -126,6 +130,8 @@ class RecedingHorizonConfig:
         safety_horizon_s: how far ahead in a plan the two limits are checked.
         replan_lead_s: a new plan starts at least this far after the cycle's time (more when
             recent replans took longer), so the old plan is followed while the solver runs.
+        replan_remaining_s: a plan to a local goal is kept until at most this many seconds
+            of it remain (more than the horizon: re-plan every cycle).
         max_tracking_error: beyond this distance from the reference, plan from odometry.
         refit_distance: re-use the last terrain fit while the robot is within this distance
             of its centre and no cloud arrived since.
@@ -153,6 +159,7 @@ class RecedingHorizonConfig:
     max_residual_m: float = 0.08
     safety_horizon_s: float = 10.0
     replan_lead_s: float = 0.3
+    replan_remaining_s: float = 10.0
     max_tracking_error: float = 0.75
     refit_distance: float = 0.5
     accel_time_constant_s: float = 0.3
@@ -171,7 +178,7 @@ class RecedingHorizonConfig:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)!r}')
         for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel',
-                     'max_goal_slope_deg'):
+                     'max_goal_slope_deg', 'replan_remaining_s'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {value!r}')
@@ -652,9 +659,8 @@ class RecedingHorizonPlanner:
     def cycle(self, now: float) -> CycleReport:
         """Run one planning cycle at time ``now``; see the module docstring.
 
-        While the robot follows a plan that ends at the goal itself, and stays within
-        ``max_tracking_error`` of it, the plan is kept: every re-plan would stretch the rest
-        of the way over a whole new horizon, and the goal would recede.
+        While the robot stays within ``max_tracking_error`` of its plan, a plan to the goal is
+        kept to its end and one to a local goal until ``replan_remaining_s`` of it remain.
         """
         cfg = self.config
         gate, snap = self._snapshot(now)
@@ -662,11 +668,13 @@ class RecedingHorizonPlanner:
             return self._report(CycleReport(now, gate, map_cells=snap['map_cells']))
         coverage, robot, reference = snap['coverage'], snap['robot'], snap['reference']
         base = {'map_cells': snap['map_cells'], 'coverage': coverage.patch_fraction}
-        if (reference is not None and reference.final
-                and np.hypot(*(reference.state_at(now)[0] - robot))
-                <= cfg.max_tracking_error):
-            return self._report(CycleReport(now, Status('ok', 'following the plan to the '
-                                                        'goal'), **base))
+        if reference is not None and np.hypot(*(reference.state_at(now)[0] - robot)) \
+                <= cfg.max_tracking_error:
+            remaining = reference.start_time + reference.t[-1] - now
+            if reference.final or remaining > cfg.replan_remaining_s:
+                target = 'the goal' if reference.final else 'a local goal'
+                return self._report(CycleReport(now, Status(
+                    'ok', f'following the plan to {target}'), **base))
         if coverage.patch_fraction < cfg.min_patch_coverage:
             return self._fail(now, snap['epoch'], Status(
                 'low_coverage', f'only {100 * coverage.patch_fraction:.0f}% of the '

@@ -113,7 +113,8 @@ NODE_PARAMETERS = (
     ParamSpec('twist_stamped', False,
               'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'),
     ParamSpec('control_rate_hz', 25.0, 'cmd_vel rate (steady clock)', 20.0, 200.0),
-    ParamSpec('replan_period_s', 1.0, 'ROS-time seconds between planning cycles', 0.1, 60.0),
+    ParamSpec('replan_period_s', 1.0, 'ROS-time seconds between planning cycles (each checks '
+              'the inputs and re-plans when due)', 0.1, 60.0),
     ParamSpec('map_update_rate_hz', 10.0, 'how often the newest cloud is added to the map '
               '(older unprocessed ones are dropped)', 0.5, 100.0),
     ParamSpec('cloud_pose_max_gap_s', 0.1, 'largest time between a sensor-frame cloud and '
@@ -155,6 +156,8 @@ RECEDING_DESCRIPTIONS = {
     'safety_horizon_s': ('how far ahead a plan is checked, s', 0.1, 600.0),
     'replan_lead_s': ('a new plan starts this long after its cycle began (~ the replan '
                       'latency), s', 0.0, 10.0),
+    'replan_remaining_s': ('a plan to a local goal is kept until this much of it remains '
+                           '(above the horizon: re-plan every cycle), s', 0.0, 1000.0),
     'max_tracking_error': ('farther from the reference, re-plan from odometry, m',
                            0.01, 100.0),
     'refit_distance': ('re-use the terrain fit within this distance when no cloud came, m',
