@@ -37,15 +37,18 @@ class CostConfig:
         w_acc: weight of the acceleration term of c_r (s^4 / m^2).
         w_curv: weight of the squared-curvature term of c_r (m^2).
         curvature_eps: regulariser of the curvature at rest (m^2 / s^2).
-        w_stability: weight of c_s against c_r.
+        w_stability: weight of c_s against c_r (20: with 1, c_r's curvature term outweighs
+            c_s and the plan drives over a hazard rather than around it).
         w_theta: paper's w_theta, the weight of the term evening out the four margins.
         epsilon: paper's epsilon (radians): margins below it are penalised linearly. The default
-            (30 deg) is below the Husky's smallest flat-ground margin (rear, ~40 deg), so
-            the hinge acts on tilted poses only; a "small number" as in the paper would leave
-            the hinge inactive on any terrain the Husky can climb.
-        use_stability: False drops c_s (the ``--no-stability`` plan); poses are still predicted
-            for the diagnostics only.
-        pose_model: one of ``pose.MODELS``.
+            (36 deg) is a few degrees below the Husky's smallest flat-ground margin (rear edge,
+            39.6 deg), so the hinge acts as soon as the ground tilts the weight towards an
+            edge; a "small number" as in the paper would leave the hinge inactive on any
+            terrain the Husky can climb, and c_s would only even out the margins.
+        use_stability: False drops c_s from the objective (the ``--no-stability`` plan); the
+            poses and c_s are still computed, for the reports.
+        pose_model: one of ``pose.MODELS``; 'reduced' (point contacts under the hubs) has 5x
+            cheaper gradients than 'wheel' on the CPU.
         pose_iterations: Gauss-Newton iterations of a cold start (None: the model's default).
         min_speed: speed (m/s) below which the heading is carried over from a moving sample.
     """
@@ -53,11 +56,11 @@ class CostConfig:
     w_acc: float = 1.0
     w_curv: float = 1.0
     curvature_eps: float = 1e-3
-    w_stability: float = 1.0
+    w_stability: float = 20.0
     w_theta: float = 0.2
-    epsilon: float = math.radians(30.0)
+    epsilon: float = math.radians(36.0)
     use_stability: bool = True
-    pose_model: str = 'paper'
+    pose_model: str = 'reduced'
     pose_iterations: Optional[int] = None
     min_speed: float = 1e-2
 
@@ -91,8 +94,8 @@ class Evaluation:
         pose: predicted poses (``pose.Pose`` with (K,) fields).
         theta: (K, 4) force-angle margins, radians (left, rear, right, front edges).
         kinematic: c_r.
-        stability: w_stability c_s (0 when ``use_stability`` is False).
-        total: kinematic + stability, the value the planners minimise.
+        stability: w_stability c_s (computed for reports even when ``use_stability`` is False).
+        total: the value the planners minimise: kinematic + stability, or kinematic alone.
     """
 
     pos: jax.Array
@@ -140,21 +143,28 @@ def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terra
     travel = pos[-1] - pos[0]
     fallback = jnp.arctan2(travel[1], travel[0])
     yaw = robust_heading(vel, config.min_speed, fallback)
-    poses = pose_model.predict_poses(
-        terrain, vehicle, pos[:, 0], pos[:, 1], yaw, model=config.pose_model,
-        iterations=config.pose_iterations if iterations is None else iterations, warm=warm)
+    # Constants (pose's per-vehicle geometry cache) are built eagerly even under jit: a cache
+    # filled inside a trace would hold that trace's tracers and break the next trace.
+    with jax.ensure_compile_time_eval():
+        poses = pose_model.predict_poses(
+            terrain, vehicle, pos[:, 0], pos[:, 1], yaw, model=config.pose_model,
+            iterations=config.pose_iterations if iterations is None else iterations, warm=warm)
     z, roll, pitch = (jnp.asarray(v, xi.dtype) for v in (poses.z, poses.roll, poses.pitch))
     com = com_world(z, roll, pitch, yaw, pos[:, 0], pos[:, 1], vehicle)
     accel = jnp.concatenate([acc, jnp.zeros_like(acc[:, :1])], axis=-1)
     theta = tipover_angles(jnp.asarray(poses.contacts, xi.dtype), com, accel, vehicle.mass)
     kinematic = kinematic_cost(basis, xi, eps=config.curvature_eps, w_acc=config.w_acc,
                                w_curv=config.w_curv)
-    if config.use_stability:
-        stability = config.w_stability * stability_cost(theta, config.epsilon, config.w_theta)
-    else:
-        stability = jnp.zeros_like(kinematic)
+    stability = config.w_stability * stability_cost(theta, config.epsilon, config.w_theta)
+    total = kinematic + stability if config.use_stability else kinematic
     return Evaluation(pos=pos, vel=vel, acc=acc, yaw=yaw, pose=poses, theta=theta,
-                      kinematic=kinematic, stability=stability, total=kinematic + stability)
+                      kinematic=kinematic, stability=stability, total=total)
+
+
+def evaluate_batch(xis: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
+                   vehicle: Vehicle, config: CostConfig) -> Evaluation:
+    """``evaluate_xi`` (cold pose solve) vmapped over a batch of coefficients (B, 22)."""
+    return jax.vmap(lambda xi: evaluate_xi(xi, basis, terrain, vehicle, config))(xis)
 
 
 def total_cost(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,

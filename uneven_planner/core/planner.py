@@ -14,7 +14,7 @@ the CPU), w_stability 20, epsilon 36 deg, w_theta 0.2 (the paper's larger value)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 import math
 import time
 from typing import Any, Mapping, Optional, Union
@@ -222,9 +222,6 @@ class Planner:
         else:
             self._optimizer = CEMPlanner(self.basis, vehicle, cost, config.cem_settings(),
                                          self.projector)
-        report = replace(cost, use_stability=True)
-        self._evaluate = jax.jit(lambda xi, terrain: costs.evaluate_xi(
-            xi, self.basis, terrain, vehicle, report))
         self.compile_time_s = math.nan
 
     def prepare(self, terrain: pose_model.Terrain) -> pose_model.TerrainGrid:
@@ -270,7 +267,7 @@ class Planner:
             key = jax.random.PRNGKey(self.config.seed)
             solution = self._optimizer.solve(grid, problem, key, warm_xi)
             batch = self.config.batch
-        evaluation = jax.device_get(self._evaluate(solution.xi, grid))
+        evaluation = solution.evaluation
         solve_time = time.perf_counter() - started
         kinematic = float(evaluation.kinematic)
         stability = float(evaluation.stability)
@@ -281,7 +278,7 @@ class Planner:
             poses=jax.tree.map(np.asarray, evaluation.pose), theta=np.asarray(evaluation.theta),
             min_tipover_angle_deg=float(evaluation.min_tipover_angle_deg),
             kinematic_cost=kinematic, stability_cost=stability,
-            total_cost=kinematic + (stability if self.config.use_stability else 0.0),
+            total_cost=float(evaluation.total),
             iterations=solution.iterations, solve_time_s=solve_time,
             compile_time_s=self.compile_time_s, method=self.config.method, batch=batch,
             use_stability=self.config.use_stability, converged=solution.converged,

@@ -80,7 +80,7 @@ class CEMSolution:
 
     Attributes:
         xi: (22,) projected coefficients returned.
-        cost: its objective (cold pose solve).
+        evaluation: its ``costs.Evaluation`` (cold pose solve), NumPy arrays.
         iterations: CEM iterations run.
         converged: whether the sampling distribution collapsed (largest sigma at most
             twice ``min_std`` plus 1 cm).
@@ -88,7 +88,7 @@ class CEMSolution:
     """
 
     xi: np.ndarray
-    cost: float
+    evaluation: costs.Evaluation
     iterations: int
     converged: bool
     history: tuple[float, ...]
@@ -109,13 +109,23 @@ class CEMPlanner:
         eigval, eigvec = np.linalg.eigh(null_space_projector(basis))
         self._null = jnp.asarray(eigvec[:, eigval > 0.5])  # (22, 22 - rank A_eq), orthonormal
         self._search = jax.jit(self._search_impl)
-        self._evaluate = jax.jit(lambda xi, terrain: costs.total_cost(
-            xi, basis, terrain, vehicle, cost))
+        self._finalists = jax.jit(lambda xis, terrain: costs.evaluate_batch(
+            xis, basis, terrain, vehicle, cost))
 
-    def _batch_cost(self, xis, terrain, lower, upper):
-        """Penalised objective of a batch (B, 22); NaN as +inf."""
-        total = jax.vmap(lambda xi: costs.total_cost(
-            xi, self.basis, terrain, self.vehicle, self.cost))(xis)
+    def sample(self, key: jax.Array, xi0: jax.Array, mean: jax.Array,
+               std: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Draw (z (B, d), xi (B, 22)) with xi = xi0 + N z, z ~ Normal(mean, diag std^2).
+
+        Every sample meets A_eq xi = A_eq xi0: N spans the null space of A_eq.
+        """
+        z = mean + std * jax.random.normal(key, (self.settings.batch, self._null.shape[1]),
+                                           dtype=xi0.dtype)
+        return z, xi0 + z @ self._null.T
+
+    def batch_cost(self, xis: jax.Array, terrain: Terrain, lower: jax.Array,
+                   upper: jax.Array) -> jax.Array:
+        """Objective of a batch (B, 22) plus ``bound_penalty`` x bound violation; NaN as +inf."""
+        total = costs.evaluate_batch(xis, self.basis, terrain, self.vehicle, self.cost).total
         pos = jnp.einsum('kj,baj->bka', self.basis.W, xis.reshape(xis.shape[0], 2, -1))
         violation = (jnp.sum(jnp.maximum(lower - pos, 0.0), axis=(1, 2))
                      + jnp.sum(jnp.maximum(pos - upper, 0.0), axis=(1, 2)))
@@ -129,9 +139,8 @@ class CEMPlanner:
 
         def iteration(carry, key):
             mu, sigma, best_xi, best = carry
-            z = mu + sigma * jax.random.normal(key, (s.batch, dim), dtype=xi0.dtype)
-            xis = xi0 + z @ self._null.T
-            total = self._batch_cost(xis, terrain, lower, upper)
+            z, xis = self.sample(key, xi0, mu, sigma)
+            total = self.batch_cost(xis, terrain, lower, upper)
             order = jnp.argsort(total)
             elites = z[order[:s.num_elites]]
             mu = s.smoothing * mu + (1.0 - s.smoothing) * elites.mean(axis=0)
@@ -157,12 +166,13 @@ class CEMPlanner:
                                      b_eq, lower, upper)
         mean, best_xi, spread, history = self._search(
             key, xi0, terrain, np.asarray(lower), np.asarray(upper))
-        finalists = [self.projector.project(np.asarray(xi), b_eq, lower, upper)
-                     for xi in (mean, best_xi)]
-        values = [float(self._evaluate(jnp.asarray(xi), terrain)) for xi in finalists]
-        values = [v if math.isfinite(v) else math.inf for v in values]
-        pick = int(np.argmin(values))
-        return CEMSolution(xi=finalists[pick], cost=values[pick],
+        finalists = np.stack([self.projector.project(np.asarray(xi), b_eq, lower, upper)
+                              for xi in (mean, best_xi)])
+        evaluation = jax.device_get(self._finalists(finalists, terrain))
+        totals = np.where(np.isnan(evaluation.total), np.inf, evaluation.total)
+        pick = int(np.argmin(totals))
+        return CEMSolution(xi=finalists[pick],
+                           evaluation=jax.tree.map(lambda a: np.asarray(a[pick]), evaluation),
                            iterations=self.settings.iterations,
                            converged=bool(spread <= 2.0 * self.settings.min_std + 0.01),
                            history=tuple(float(h) for h in np.asarray(history)))

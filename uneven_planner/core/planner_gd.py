@@ -92,14 +92,14 @@ class GDSolution:
 
     Attributes:
         xi: (22,) best feasible coefficients found.
-        cost: its objective (with the warm-started pose solve of its iteration).
+        evaluation: its ``costs.Evaluation`` with a cold pose solve, NumPy arrays.
         iterations: outer iterations run.
         converged: whether the stopping rule held (False: ran out of iterations).
         history: objective at every iterate, in order.
     """
 
     xi: np.ndarray
-    cost: float
+    evaluation: costs.Evaluation
     iterations: int
     converged: bool
     history: tuple[float, ...]
@@ -174,11 +174,11 @@ class GradientPlanner:
         return xi + update, opt_state, value, costs.warm_start(evaluation)
 
     def _rank_impl(self, candidates, terrain):
-        """Objective (NaN as +inf) and cold-start poses of a batch of candidates."""
-        evaluation = jax.vmap(lambda xi: costs.evaluate_xi(
-            xi, self.basis, terrain, self.vehicle, self.cost))(candidates)
-        total = jnp.where(jnp.isfinite(evaluation.total), evaluation.total, jnp.inf)
-        return total, costs.warm_start(evaluation)
+        """Objective (NaN as +inf) and cold-start evaluation of a batch of candidates."""
+        evaluation = costs.evaluate_batch(candidates, self.basis, terrain, self.vehicle,
+                                          self.cost)
+        total = jnp.where(jnp.isnan(evaluation.total), jnp.inf, evaluation.total)
+        return total, evaluation
 
     def candidates(self, problem: PlanningProblem, b_eq: np.ndarray, straight: np.ndarray,
                    warm: Optional[np.ndarray] = None) -> np.ndarray:
@@ -201,10 +201,10 @@ class GradientPlanner:
         straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis, packed(problem)))
         lower, upper = problem.lower_xy, problem.upper_xy
         starts = self.candidates(problem, b_eq, straight, warm)
-        totals, poses = self._rank(jnp.asarray(starts), terrain)
+        totals, evaluation = self._rank(starts, terrain)
         first = int(np.argmin(np.asarray(totals)))
         xi = starts[first]
-        pose_warm = tuple(p[first] for p in poses)
+        pose_warm = tuple(p[first] for p in costs.warm_start(evaluation))
         opt_state = self._optimizer.init(xi)
         best_xi, best = xi, math.inf
         history = []
@@ -228,5 +228,8 @@ class GradientPlanner:
             if calm >= s.patience:
                 converged = True
                 break
-        return GDSolution(xi=best_xi, cost=best, iterations=len(history),
+        # The cold evaluation of the result reuses the compiled ranking (a batch of copies).
+        _, evaluation = self._rank(np.repeat(best_xi[None], len(starts), axis=0), terrain)
+        evaluation = jax.tree.map(lambda a: np.asarray(a[0]), evaluation)
+        return GDSolution(xi=best_xi, evaluation=evaluation, iterations=len(history),
                           converged=converged, history=tuple(history))
