@@ -361,7 +361,7 @@ class PlannerNode(Node):
         self._status = Status('starting', 'compiling the planner')
         self._cmd_rate = RateMeter(window=5.0)
         self._next_diag = 0.0
-        self._last_report: Optional[CycleReport] = None
+        self._last_plan_report: Optional[CycleReport] = None  # the last cycle that planned
         self._tf_buffer = None
         if tf2_ros is not None:
             self._tf_buffer = tf2_ros.Buffer()
@@ -537,7 +537,7 @@ class PlannerNode(Node):
                  DiagnosticStatus.ERROR if status.reason in _ERROR_REASONS else
                  DiagnosticStatus.WARN)
         latency = self.rh.latency_ms()
-        report = self._last_report
+        report = self._last_plan_report
         goal = self.rh.goal
         values = {
             'ready': str(self._ready.is_set()).lower(),
@@ -556,7 +556,7 @@ class PlannerNode(Node):
         if report is not None:
             values.update({
                 'replan_latency_ms': f'{1e3 * report.latency_s:.1f}',
-                'last_cycle_reason': report.status.reason,
+                'last_replan_reason': report.status.reason,
                 'coverage': f'{report.coverage:.2f}',
                 'fit_ms': f'{1e3 * report.fit_time_s:.1f}',
                 'solve_ms': f'{1e3 * report.solve_time_s:.1f}',
@@ -661,8 +661,8 @@ class PlannerNode(Node):
 
     def _after_cycle(self, report: CycleReport) -> None:
         """Publish the plan and markers of a cycle that planned; log status changes."""
-        self._last_report = report
         if report.latency_s > 0.0:
+            self._last_plan_report = report
             self._publish_diagnostics()  # one per replan, with its latency
         if not report.planned:
             return
