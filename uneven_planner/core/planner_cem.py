@@ -109,7 +109,8 @@ class CEMPlanner:
         eigval, eigvec = np.linalg.eigh(null_space_projector(basis))
         self._null = jnp.asarray(eigvec[:, eigval > 0.5])  # (22, 22 - rank A_eq), orthonormal
         self._search = jax.jit(self._search_impl)
-        self._finalists = jax.jit(lambda xis, terrain: costs.evaluate_batch(
+        # evaluate(xis (B, 22), terrain): jitted cold ``costs.evaluate_batch``.
+        self.evaluate = jax.jit(lambda xis, terrain: costs.evaluate_batch(
             xis, basis, terrain, vehicle, cost))
 
     def sample(self, key: jax.Array, xi0: jax.Array, mean: jax.Array,
@@ -168,7 +169,7 @@ class CEMPlanner:
             key, xi0, terrain, np.asarray(lower), np.asarray(upper))
         finalists = np.stack([self.projector.project(np.asarray(xi), b_eq, lower, upper)
                               for xi in (mean, best_xi)])
-        evaluation = jax.device_get(self._finalists(finalists, terrain))
+        evaluation = jax.device_get(self.evaluate(finalists, terrain))
         totals = np.where(np.isnan(evaluation.total), np.inf, evaluation.total)
         pick = int(np.argmin(totals))
         return CEMSolution(xi=finalists[pick],
