@@ -144,6 +144,25 @@ def _jsonable(config) -> dict:
     return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(config).items()}
 
 
+def _cmd_bench(args: argparse.Namespace) -> None:
+    from uneven_planner.bench import run_bench
+    if args.repeats < 1:
+        raise UserError(f'--repeats must be at least 1, got {args.repeats}')
+    result = run_bench(repeats=args.repeats, plan_repeats=max(1, args.repeats // 4))
+    write_json(args.out, result)
+    for key, value in result.items():
+        if key.endswith('_ms') or key.endswith('_over_gd'):
+            print(f'  {key:28s} {value:10.2f}')
+    print(f'wrote {args.out}')
+
+
+def _cmd_experiment(args: argparse.Namespace) -> None:
+    from uneven_planner.experiments.runner import run_experiment
+    summary = run_experiment(args.name, args.out, samples=args.samples, pairs=args.pairs,
+                             seed=args.seed)
+    print(summary)
+
+
 def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out: str,
              plot: str | None, bag: str | None) -> dict:
     from uneven_planner.ros.sim_run import run_sim, SimRun
@@ -232,6 +251,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, metavar='RESULT.json')
     p.add_argument('--plot', default=None, metavar='RESULT.png')
     p.set_defaults(func=_cmd_plan)
+
+    p = sub.add_parser('bench', help='time the hot paths (medians after compilation, ms)')
+    p.add_argument('--out', required=True, metavar='B.json')
+    p.add_argument('--repeats', type=int, default=20)
+    p.set_defaults(func=_cmd_bench)
+
+    p = sub.add_parser('experiment', help="the paper's experiments: pose (Q1), stability (Q2), "
+                                          'cem (Q3); JSON and PNG figures')
+    p.add_argument('name', choices=('pose', 'stability', 'cem'))
+    p.add_argument('--out', default='results/experiments', metavar='DIR')
+    p.add_argument('--samples', type=int, default=50, help='pose: settled poses per terrain')
+    p.add_argument('--pairs', type=int, default=4, help='stability/cem: pairs per terrain')
+    p.add_argument('--seed', type=int, default=0)
+    p.set_defaults(func=_cmd_experiment)
 
     p = sub.add_parser('sim', help='closed loop: sim and planner nodes over ROS 2 topics')
     p.add_argument('--terrain', required=True, metavar='FILE.npz')

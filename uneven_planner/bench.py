@@ -1,0 +1,117 @@
+"""``uneven-planner bench``: medians after compilation of the paper's hot paths, in ms.
+
+Every figure is the median of ``repeats`` timed calls after one untimed call that compiles
+(its time is reported as ``*_compile_s``); JAX results are blocked on before the clock stops.
+These machines are noisy: compare figures from one run, not across runs.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+from typing import Callable
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from uneven_planner.core import pose as pose_model
+from uneven_planner.core.patch import fit_patch
+from uneven_planner.core.planner import PlannerConfig
+from uneven_planner.core.terrain_fit import bench_terrain_fit
+from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.experiments.planning import compiled_planner, plan_query, Query
+from uneven_planner.sim.terrains import make_terrain
+
+PLAN_QUERY = Query(start=(-3.5, 0.0), goal=(3.5, 0.0), center=(0.0, 0.0))
+
+
+def _timed(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
+    """(compile seconds of the first call, median ms of the next ``repeats`` calls)."""
+    start = time.perf_counter()
+    jax.block_until_ready(fn())
+    first = time.perf_counter() - start
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        jax.block_until_ready(fn())
+        times.append(1e3 * (time.perf_counter() - start))
+    return first, float(np.median(times))
+
+
+def bench_pose(repeats: int = 20, model: str = pose_model.DEFAULT_MODEL) -> dict:
+    """Pose prediction: 100 poses (a trajectory), 100 x 100 (a CEM batch), the VJP of 100."""
+    vehicle = Vehicle()
+    grid = make_terrain('hills', seed=0)
+    terrain = fit_patch(grid, (0.0, 0.0))
+    surface = pose_model.terrain_grid(terrain)
+    rng = np.random.default_rng(0)
+    s = np.linspace(0.0, 1.0, 100)
+    x, y = jnp.asarray(-4.0 + 8.0 * s), jnp.asarray(2.0 * np.sin(3.0 * s))
+    yaw = jnp.asarray(np.arctan2(6.0 * np.cos(3.0 * s), 8.0))
+    bx = x + jnp.asarray(rng.normal(0.0, 0.5, (100, 100)))
+    by = y + jnp.asarray(rng.normal(0.0, 0.5, (100, 100)))
+    byaw = jnp.broadcast_to(yaw, (100, 100))
+
+    def poses(t, px, py, pyaw):
+        return pose_model.predict_poses(t, vehicle, px, py, pyaw, model=model).z
+
+    def scalar(px, py, pyaw):
+        p = pose_model.predict_poses(surface, vehicle, px, py, pyaw, model=model)
+        return jnp.sum(p.z) + jnp.sum(p.roll ** 2) + jnp.sum(p.pitch ** 2)
+
+    vjp = jax.jit(jax.grad(scalar, argnums=(0, 1, 2)))
+    out = {'pose_model': model}
+    out['pose_100_compile_s'], out['pose_100_ms'] = _timed(
+        lambda: poses(surface, x, y, yaw), repeats)
+    out['pose_10000_compile_s'], out['pose_10000_ms'] = _timed(
+        lambda: poses(surface, bx, by, byaw), max(3, repeats // 4))
+    out['pose_vjp_100_compile_s'], out['pose_vjp_100_ms'] = _timed(
+        lambda: vjp(x, y, yaw), repeats)
+    out['pose_100_fourier_compile_s'], out['pose_100_fourier_ms'] = _timed(
+        lambda: poses(terrain, x, y, yaw), repeats)
+    out['terrain_grid_compile_s'], out['terrain_grid_ms'] = _timed(
+        lambda: pose_model.terrain_grid(terrain).table, repeats)
+    return out
+
+
+def bench_plans(repeats: int = 5) -> dict:
+    """Plans on the hazard terrain (start (-3.5, 0), goal (3.5, 0)): GD, CEM-100, CEM-20."""
+    grid = make_terrain('hazard', seed=0)
+    out = {}
+    for key, config in (('gd', PlannerConfig(method='gd')),
+                        ('cem100', PlannerConfig(method='cem', batch=100)),
+                        ('cem20', PlannerConfig(method='cem', batch=20))):
+        planner = compiled_planner(config)
+        times, angles, iterations = [], [], []
+        for _ in range(repeats):
+            result, _ = plan_query(planner, grid, PLAN_QUERY)
+            times.append(1e3 * result.solve_time_s)
+            angles.append(result.min_tipover_angle_deg)
+            iterations.append(result.iterations)
+        out[f'plan_{key}_ms'] = float(np.median(times))
+        out[f'plan_{key}_compile_s'] = planner.compile_time_s
+        out[f'plan_{key}_min_tipover_deg'] = float(np.median(angles))
+        out[f'plan_{key}_iterations'] = int(np.median(iterations))
+    out['cem100_over_gd'] = out['plan_cem100_ms'] / out['plan_gd_ms']
+    out['cem20_over_gd'] = out['plan_cem20_ms'] / out['plan_gd_ms']
+    return out
+
+
+def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
+    """All figures of DESIGN.md's ``bench`` plus the machine they were measured on."""
+    result = {
+        'machine': {'platform': platform.platform(), 'python': platform.python_version(),
+                    'cpu_count': os.cpu_count(), 'jax': jax.__version__,
+                    'devices': [str(d) for d in jax.devices()],
+                    'x64': bool(jax.config.read('jax_enable_x64'))},
+        'repeats': repeats,
+    }
+    fit = bench_terrain_fit(repeats=repeats)
+    result['terrain_fit_ms'] = fit['terrain_fit_ms']
+    result['terrain_fit_compile_s'] = fit['terrain_fit_compile_ms'] / 1e3
+    result['terrain_fit_points'] = fit['terrain_fit_points']
+    result.update(bench_pose(repeats))
+    result.update(bench_plans(plan_repeats))
+    return result
