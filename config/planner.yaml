@@ -78,13 +78,15 @@ planner_node:
       mass: 44.0                    # kg
       com: [-0.067, 0.0, 0.08307]   # m, centre of mass in base_link
 
-    # --- trajectory optimiser (uneven_planner.core.planner.PlannerConfig) -----------------
+    # --- trajectory optimiser (uneven_planner.core.planner.PlannerConfig; these mirror its
+    # defaults, which test_planner_node checks) --------------------------------------------
     method: gd                      # gd (projected gradient descent, the paper's) | cem
-    iterations: 30                  # outer iterations (gd: at most; cem: exactly)
+    iterations: 25                  # gd: most outer iterations
     learning_rate: 0.3              # gd: initial Adam step, m of control-point motion
     momentum: 0.9                   # gd: Adam b1
     batch: 100                      # cem: samples per iteration (paper: 100 and 20)
     elite_fraction: 0.1             # cem: elite share
+    cem_iterations: 30              # cem: iterations
     cem_init_std: 2.0               # cem: initial sigma, m
     seed: 0                         # cem: PRNG seed
     w_theta: 0.2                    # evens out the four tip-over margins (paper: 0.05, 0.2)
@@ -101,3 +103,4 @@ planner_node:
     order: 10                       # polynomial degree per axis (paper: 10)
     rtol: 0.001                     # gd: relative cost change of the stopping rule
     xtol: 0.02                      # gd: coefficient step of the stopping rule, m
+    float32_grid: true              # tabulate the fitted terrain in float32 for the pose solver

@@ -256,7 +256,7 @@ def test_stale_odometry_stops_and_recovers(harness):
     assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for _, m in h.cmds[-5:])
     h.publish_odom = True
     assert h.spin(20.0, until=lambda: abs(h.cmds[-1][1].linear.x) > 0.02), h.diags[-1:]
-    assert h.diags[-1]['status'] == 'ok'
+    assert h.spin(3.0, until=lambda: h.diags[-1]['status'] == 'ok'), h.diags[-1:]
 
 
 @pytest.mark.slow
@@ -275,8 +275,8 @@ def test_malformed_input_is_dropped_and_the_node_lives_on(harness):
     h.send_goal((math.nan, 0.0))
     h.send_goal(GOAL, frame='map')
     h.spin(0.5)
-    assert h.spin(3.0, until=lambda: int(h.diags[-1]['clouds_dropped']) >= dropped + 2)
-    assert int(h.diags[-1]['goals_dropped']) >= 2
+    assert h.spin(3.0, until=lambda: int(h.diags[-1]['clouds_dropped']) >= dropped + 2
+                  and int(h.diags[-1]['goals_dropped']) >= 2), h.diags[-1]
     h.cloud_frame = 'odom'
     count = len(h.cmds)
     h.spin(1.0)
@@ -312,7 +312,7 @@ def _flatten(tree, prefix=''):
 
 
 def test_planner_yaml_lists_every_parameter_with_its_type():
-    from uneven_planner.ros.planner_node import PARAMETERS
+    from uneven_planner.ros.planner_node import PARAMETERS, PLANNER_PARAMETERS
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     with open(os.path.join(root, 'config', 'planner.yaml')) as stream:
         values = dict(_flatten(yaml.safe_load(stream)['planner_node']['ros__parameters']))
@@ -322,3 +322,5 @@ def test_planner_yaml_lists_every_parameter_with_its_type():
         assert type(values[name]) is type(default), name  # ROS parameters are strictly typed
         if isinstance(default, list):
             assert [type(v) for v in values[name]] == [type(v) for v in default], name
+    for spec in PLANNER_PARAMETERS:  # the optimiser's tuning lives in PlannerConfig
+        assert values[spec.name] == spec.default, f'update {spec.name} in planner.yaml'

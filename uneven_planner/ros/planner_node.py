@@ -227,11 +227,12 @@ def _dataclass_specs(prefix: str, cls: type, descriptions: dict) -> tuple[ParamS
 
 PLANNER_DESCRIPTIONS = {
     'method': 'optimiser: gd (projected gradient descent, the paper) or cem (baseline)',
-    'iterations': ('outer iterations (gd: at most; cem: exactly)', 1, 10000),
+    'iterations': ('gd: most outer iterations', 1, 10000),
     'learning_rate': ('gd: initial Adam step, m of control-point motion', 1e-6, 100.0),
     'momentum': ('gd: Adam b1', 0.0, 0.999),
     'batch': ('cem: samples per iteration (paper: 100 and 20)', 2, 100000),
     'elite_fraction': ('cem: elite share', 0.001, 1.0),
+    'cem_iterations': ('cem: iterations', 1, 10000),
     'cem_init_std': ('cem: initial sigma, m', 1e-6, 100.0),
     'seed': ('cem: PRNG seed', 0, 2 ** 31 - 1),
     'w_theta': ('weight evening out the four tip-over margins (paper: 0.05, 0.2)', 0.0, 1e6),
@@ -248,6 +249,7 @@ PLANNER_DESCRIPTIONS = {
     'order': ('polynomial degree per axis (paper: 10)', 5, 30),
     'rtol': ('gd: relative cost change of the stopping rule', 1e-12, 1.0),
     'xtol': ('gd: coefficient step of the stopping rule, m', 1e-9, 10.0),
+    'float32_grid': 'tabulate the fitted terrain in float32 for the pose solver',
 }
 PLANNER_PARAMETERS = _dataclass_specs('', PlannerConfig, PLANNER_DESCRIPTIONS)
 RECEDING_PARAMETERS = _dataclass_specs('', RecedingHorizonConfig, RECEDING_DESCRIPTIONS)
