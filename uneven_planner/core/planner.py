@@ -14,7 +14,7 @@ the CPU), w_stability 20, epsilon 36 deg, w_theta 0.2 (the paper's larger value)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 import math
 import time
 from typing import Any, Mapping, Optional, Union
@@ -24,12 +24,13 @@ import jax.numpy as jnp
 import numpy as np
 from uneven_planner.core import costs
 from uneven_planner.core import pose as pose_model
+from uneven_planner.core.patch import footprint_reach
 from uneven_planner.core.planner_cem import CEMPlanner, CEMSettings
 from uneven_planner.core.planner_gd import GDSettings, GradientPlanner
 from uneven_planner.core.planning_problem import PlanningProblem
 from uneven_planner.core.projection import Projector
 from uneven_planner.core.terrain import FourierTerrain
-from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES
+from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES, fit_ridge
 from uneven_planner.core.trajectory import make_basis
 from uneven_planner.core.vehicle import Vehicle
 
@@ -45,11 +46,12 @@ class PlannerConfig:
 
     Attributes:
         method: 'gd' (projected gradient descent, the paper's) or 'cem' (the baseline).
-        iterations: outer iterations (GD: at most; CEM: exactly).
+        iterations: GD's outer iterations (at most).
         learning_rate: GD's initial Adam step, metres of control-point motion.
         momentum: GD's Adam b1.
         batch: CEM samples per iteration (paper: 100 and 20).
         elite_fraction: CEM elite share.
+        cem_iterations: CEM's iterations.
         cem_init_std: CEM's initial sigma, metres.
         seed: CEM's PRNG seed (a plan is deterministic given the seed).
         w_theta: paper's w_theta (paper: 0.05 and 0.2).
@@ -66,14 +68,16 @@ class PlannerConfig:
         order: polynomial degree per axis (paper: 10).
         rtol: GD's relative cost change of the stopping rule.
         xtol: GD's coefficient step (m) of the stopping rule.
+        float32_grid: tabulate a FourierTerrain in float32 (see ``Planner.prepare``).
     """
 
     method: str = 'gd'
-    iterations: int = 30
+    iterations: int = 25
     learning_rate: float = 0.3
     momentum: float = 0.9
     batch: int = 100
     elite_fraction: float = 0.1
+    cem_iterations: int = 30
     cem_init_std: float = 2.0
     seed: int = 0
     w_theta: float = 0.2
@@ -90,6 +94,7 @@ class PlannerConfig:
     order: int = 10
     rtol: float = 1e-3
     xtol: float = 2e-2
+    float32_grid: bool = True
 
     def __post_init__(self) -> None:
         """Validate the method here; the parts validate their own options when built."""
@@ -149,7 +154,7 @@ class PlannerConfig:
     def cem_settings(self) -> CEMSettings:
         """The CEM's options."""
         return CEMSettings(batch=self.batch, elite_fraction=self.elite_fraction,
-                           iterations=self.iterations, init_std=self.cem_init_std)
+                           iterations=self.cem_iterations, init_std=self.cem_init_std)
 
 
 @dataclass(frozen=True)
@@ -177,6 +182,7 @@ class PlanResult:
         ok: finite, starts and ends within 1 cm of the start and goal, inside the bounds.
         xi: (22,) the plan's coefficients (warm-start the next plan with the result).
         history: objective per iteration (GD) / best sample per iteration (CEM).
+        problem: the query (start state, goal, bounds).
     """
 
     times: np.ndarray
@@ -200,6 +206,7 @@ class PlanResult:
     ok: bool
     xi: np.ndarray
     history: tuple[float, ...]
+    problem: PlanningProblem
 
 
 Warm = Union[PlanResult, np.ndarray, None]
@@ -225,12 +232,19 @@ class Planner:
         self.compile_time_s = math.nan
 
     def prepare(self, terrain: pose_model.Terrain) -> pose_model.TerrainGrid:
-        """The terrain as the 5 cm bicubic grid the pose solver uses (``pose.terrain_grid``)."""
+        """The terrain as the 5 cm bicubic grid the pose solver uses (``pose.terrain_grid``).
+
+        With ``config.float32_grid`` the table is built in float32 and then interpolated in
+        float64: 4x faster to build, heights within 1e-6 m and slopes within 5e-5 of the
+        float64 table.
+        """
         if isinstance(terrain, pose_model.TerrainGrid):
             return terrain
         if not isinstance(terrain, FourierTerrain):
             raise TypeError(f'terrain must be a FourierTerrain or a pose.TerrainGrid, '
                             f'got {type(terrain).__name__}')
+        if self.config.float32_grid:
+            return _float32_grid(terrain)
         return pose_model.terrain_grid(terrain)
 
     def warmup(self, num_frequencies: int = DEFAULT_FREQUENCIES) -> float:
@@ -283,7 +297,17 @@ class Planner:
             compile_time_s=self.compile_time_s, method=self.config.method, batch=batch,
             use_stability=self.config.use_stability, converged=solution.converged,
             ok=_feasible(pos, evaluation, problem), xi=np.asarray(solution.xi),
-            history=solution.history)
+            history=solution.history, problem=problem)
+
+
+@jax.jit
+def _float32_grid(terrain: FourierTerrain) -> pose_model.TerrainGrid:
+    """``pose.terrain_grid`` built in float32, returned in float64."""
+    grid = pose_model.terrain_grid(jax.tree.map(lambda a: a.astype(jnp.float32), terrain))
+    return pose_model.TerrainGrid(
+        table=grid.table.astype(jnp.float64),
+        origin=terrain.center.astype(jnp.float64) - pose_model.GRID_HALF_SIZE,
+        resolution=jnp.asarray(pose_model.GRID_RESOLUTION, jnp.float64))
 
 
 def _feasible(pos: np.ndarray, evaluation: costs.Evaluation, problem: PlanningProblem) -> bool:
@@ -330,3 +354,59 @@ def plan_result_to_json(result: PlanResult) -> dict[str, Any]:
                   'stability': float(result.stability_cost),
                   'total': float(result.total_cost)},
     }
+
+
+def bench_terrain() -> FourierTerrain:
+    """Benchmark patch around (0, 0): a steep hill between (-3.5, 0) and (3.5, 0), fitted.
+
+    A Gaussian hill (0.75 m high, sigma 1.4 m: 18 deg at its steepest) on gentle undulations,
+    fitted over the 7 m disc like a robot's patch.
+    """
+    offsets = np.arange(-7.0, 7.0 + 1e-9, 0.1)
+    gx, gy = (g.ravel() for g in np.meshgrid(offsets, offsets))
+    sigma = 1.4
+    z = (0.75 * np.exp(-((gx - 0.2) ** 2 + (gy + 0.1) ** 2) / (2 * sigma ** 2))
+         + 0.15 * np.sin(0.5 * gx + 0.3) * np.cos(0.4 * gy))
+    inside = np.hypot(gx, gy) <= 7.0
+    return fit_ridge(np.column_stack([gx, gy, z])[inside], (0.0, 0.0))
+
+
+def bench_problem(vehicle: Vehicle = Vehicle()) -> PlanningProblem:
+    """The benchmark query: (-3.5, 0) at rest to (3.5, 0) in the box of the 7 m patch."""
+    half = (7.0 - footprint_reach(vehicle)) / math.sqrt(2.0)
+    return PlanningProblem((-3.5, 0.0), (0.0, 0.0), (0.0, 0.0), (3.5, 0.0), (-half, -half),
+                           (half, half))
+
+
+def bench_plan(method: str = 'gd', batch: int = 100, repeats: int = 5,
+               config: Optional[PlannerConfig] = None, terrain: Optional[FourierTerrain] = None,
+               problem: Optional[PlanningProblem] = None,
+               vehicle: Vehicle = Vehicle()) -> dict[str, float]:
+    """Median plan time after compilation (ms) and the compile time (s) of one method.
+
+    Keys are named ``plan_gd_*`` for GD and ``plan_cem<batch>_*`` for CEM: ``_ms`` (median of
+    ``repeats`` calls of ``Planner.plan`` on a FourierTerrain, grid build included),
+    ``_compile_s`` (``warmup``), ``_min_tipover_deg`` and ``_iterations`` of the last plan.
+    """
+    config = replace(config or PlannerConfig(), method=method, batch=batch)
+    terrain = bench_terrain() if terrain is None else terrain
+    problem = bench_problem(vehicle) if problem is None else problem
+    planner = Planner(config, vehicle)
+    compile_s = planner.warmup(terrain.num_frequencies)
+    results = [planner.plan(terrain, problem) for _ in range(repeats)]
+    name = 'gd' if method == 'gd' else f'cem{batch}'
+    return {f'plan_{name}_ms': 1e3 * float(np.median([r.solve_time_s for r in results])),
+            f'plan_{name}_compile_s': compile_s,
+            f'plan_{name}_min_tipover_deg': results[-1].min_tipover_angle_deg,
+            f'plan_{name}_iterations': results[-1].iterations}
+
+
+def bench_planners(repeats: int = 5, config: Optional[PlannerConfig] = None,
+                   terrain: Optional[FourierTerrain] = None,
+                   problem: Optional[PlanningProblem] = None) -> dict[str, float]:
+    """``bench_plan`` of GD, CEM-100 and CEM-20 on one terrain and query, merged."""
+    terrain = bench_terrain() if terrain is None else terrain
+    merged: dict[str, float] = {}
+    for method, batch in (('gd', 100), ('cem', 100), ('cem', 20)):
+        merged.update(bench_plan(method, batch, repeats, config, terrain, problem))
+    return merged

@@ -60,7 +60,7 @@ class GDSettings:
             straight path; empty for the straight path only.
     """
 
-    iterations: int = 30
+    iterations: int = 25
     learning_rate: float = 0.3
     momentum: float = 0.9
     final_lr_fraction: float = 0.05

@@ -1,0 +1,170 @@
+"""Planner facade: configuration, plans that meet the query, JSON, plots, benchmarks."""
+
+import json
+
+import numpy as np
+import pytest
+from uneven_planner.core.patch import fit_patch, footprint_reach
+from uneven_planner.core.planner import (bench_plan, plan_result_to_json, Planner,
+                                         PlannerConfig, PlanResult)
+from uneven_planner.core.planning_problem import patch_bounds, PlanningProblem
+from uneven_planner.core.pose import terrain_grid
+from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.plots import plot_plan
+from uneven_planner.sim.terrains import make_terrain
+
+VEHICLE = Vehicle()
+START, GOAL = (-3.5, 0.0), (3.5, 0.0)
+
+
+def _problem(center=(0.0, 0.0), **kwargs):
+    lower, upper = patch_bounds(center, margin=footprint_reach(VEHICLE))
+    values = {'start_pos': START, 'start_vel': (0.0, 0.0), 'start_acc': (0.0, 0.0),
+              'goal_pos': GOAL, 'lower_xy': lower, 'upper_xy': upper}
+    values.update(kwargs)
+    return PlanningProblem(**values)
+
+
+@pytest.fixture(scope='module')
+def hazard():
+    """The hazard terrain (a steep hill or pit midway) and its patch fitted around (0, 0)."""
+    grid = make_terrain('hazard', seed=2)
+    return grid, fit_patch(grid, (0.0, 0.0))
+
+
+@pytest.fixture(scope='module')
+def planner():
+    """The default (GD) planner, compiled once for the module."""
+    planner = Planner(PlannerConfig(), VEHICLE)
+    planner.warmup()
+    return planner
+
+
+@pytest.fixture(scope='module')
+def plan(planner, hazard):
+    """The default plan across the hazard."""
+    return planner.plan(hazard[1], _problem())
+
+
+def _assert_meets(result, problem):
+    assert result.ok
+    assert np.hypot(*(result.pos[0] - problem.start_pos)) < 0.01
+    assert np.hypot(*(result.pos[-1] - problem.goal_pos)) < 0.01
+    assert np.all(result.pos >= np.array(problem.lower_xy) - 1e-6)
+    assert np.all(result.pos <= np.array(problem.upper_xy) + 1e-6)
+
+
+def test_plan_meets_the_query(plan):
+    _assert_meets(plan, _problem())
+    assert plan.method == 'gd' and plan.batch == 0 and plan.use_stability
+    assert plan.times.shape == (100,) and plan.pos.shape == (100, 2)
+    assert plan.theta.shape == (100, 4) and plan.poses.contacts.shape == (100, 4, 3)
+    assert plan.min_tipover_angle_deg == pytest.approx(np.degrees(plan.theta.min()))
+    assert plan.total_cost == pytest.approx(plan.kinematic_cost + plan.stability_cost)
+    assert 1 <= plan.iterations <= PlannerConfig().iterations
+    assert plan.compile_time_s > 0.0 and plan.solve_time_s > 0.0
+    assert np.all(plan.poses.converged)
+
+
+def test_plan_from_a_moving_start_warm_started(planner, hazard, plan):
+    problem = _problem(start_pos=(-3.2, 0.1), start_vel=(0.4, 0.05), start_acc=(0.1, 0.0))
+    second = planner.plan(hazard[1], problem, warm=plan)
+    _assert_meets(second, problem)
+    np.testing.assert_allclose(second.vel[0], problem.start_vel, atol=1e-4)
+    np.testing.assert_allclose(second.acc[0], problem.start_acc, atol=1e-4)
+    again = planner.plan(hazard[1], problem, warm=second.xi)  # a bare xi works too
+    _assert_meets(again, problem)
+
+
+def test_grid_input_gives_the_same_plan(planner, hazard, plan):
+    # A float64 grid instead of the facade's float32-built one: the same plan to ~1e-3.
+    on_grid = planner.plan(terrain_grid(hazard[1]), _problem())
+    assert on_grid.min_tipover_angle_deg == pytest.approx(plan.min_tipover_angle_deg, abs=0.05)
+
+
+def test_json_matches_design(plan):
+    payload = plan_result_to_json(plan)
+    text = json.dumps(payload, allow_nan=False)
+    assert json.loads(text)['method'] == 'gd'
+    rows = payload['trajectory']
+    assert len(rows) == 100
+    assert set(rows[0]) == {'t', 'x', 'y', 'z', 'yaw', 'roll', 'pitch', 'tipover_deg'}
+    assert len(rows[0]['tipover_deg']) == 4
+    assert rows[0]['x'] == pytest.approx(START[0], abs=0.01)
+    assert rows[-1]['t'] == pytest.approx(19.8)
+    for key in ('min_tipover_angle_deg', 'solve_time_s', 'compile_time_s', 'iterations',
+                'method'):
+        assert key in payload
+    assert payload['min_tipover_angle_deg'] == pytest.approx(
+        min(min(r['tipover_deg']) for r in rows))
+    assert set(payload['costs']) == {'kinematic', 'stability', 'total'}
+
+
+def test_plot_writes_a_png(plan, hazard, tmp_path):
+    grid, terrain = hazard
+    path = tmp_path / 'plan.png'
+    plot_plan(plan, grid, str(path), terrain=terrain)
+    assert path.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    fitted = tmp_path / 'fitted.png'
+    plot_plan(plan, terrain, str(fitted))
+    assert fitted.stat().st_size > 10000
+
+
+@pytest.mark.slow
+def test_stability_cost_raises_the_worst_case_margin(hazard, plan):
+    # Paper's Q2: without c_s the plan drives straight over the hazard.
+    plain = Planner(PlannerConfig(use_stability=False), VEHICLE).plan(hazard[1], _problem())
+    _assert_meets(plain, _problem())
+    assert not plain.use_stability
+    assert plan.min_tipover_angle_deg > plain.min_tipover_angle_deg + 5.0
+    assert np.max(np.abs(plain.pos[:, 1])) < 0.3 < np.max(np.abs(plan.pos[:, 1]))
+
+
+@pytest.mark.slow
+def test_cem_through_the_facade_is_deterministic(hazard):
+    config = PlannerConfig(method='cem', batch=20, cem_iterations=10, seed=3)
+    cem = Planner(config, VEHICLE)
+    first, again = (cem.plan(hazard[1], _problem()) for _ in range(2))
+    _assert_meets(first, _problem())
+    np.testing.assert_array_equal(first.xi, again.xi)
+    assert first.method == 'cem' and first.batch == 20 and first.iterations == 10
+    assert np.isnan(first.compile_time_s) and plan_result_to_json(first)['compile_time_s'] is None
+
+
+@pytest.mark.slow
+def test_bench_plan_keys():
+    result = bench_plan('cem', batch=20, repeats=1,
+                        config=PlannerConfig(cem_iterations=5))
+    assert set(result) == {'plan_cem20_ms', 'plan_cem20_compile_s', 'plan_cem20_min_tipover_deg',
+                           'plan_cem20_iterations'}
+    assert result['plan_cem20_ms'] > 0.0 and result['plan_cem20_compile_s'] > 0.0
+
+
+def test_config_from_mapping():
+    config = PlannerConfig.from_mapping({
+        'method': 'cem', 'batch': 20, 'w_theta': 0.05, 'epsilon': 1, 'use_stability': False,
+        'detours': [-2, 2], 'dt': 0.2})
+    assert config.method == 'cem' and config.batch == 20 and config.w_theta == 0.05
+    assert config.epsilon == 1.0 and isinstance(config.epsilon, float)
+    assert config.detours == (-2.0, 2.0) and not config.use_stability
+    assert config.cost_config().use_stability is False
+    assert config.cem_settings().batch == 20
+    assert PlannerConfig.from_mapping({}) == PlannerConfig()
+    assert hash(config) == hash(PlannerConfig.from_mapping({
+        'method': 'cem', 'batch': 20, 'w_theta': 0.05, 'epsilon': 1.0,
+        'use_stability': False, 'detours': (-2.0, 2.0)}))
+
+
+@pytest.mark.parametrize('values', [{'method': 'rrt'}, {'colour': 'red'}, {'batch': 2.5},
+                                    {'use_stability': 'yes'}, {'w_theta': 'high'},
+                                    {'w_theta': -1.0}, {'batch': 1}, {'iterations': 0},
+                                    {'pose_model': 'tank'}])
+def test_config_rejects_bad_values(values):
+    with pytest.raises(ValueError):
+        PlannerConfig.from_mapping(values)
+
+
+def test_plan_result_is_frozen(plan):
+    assert isinstance(plan, PlanResult)
+    with pytest.raises(AttributeError):
+        plan.ok = False
