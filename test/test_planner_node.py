@@ -286,6 +286,22 @@ def test_malformed_input_is_dropped_and_the_node_lives_on(harness):
 
 
 @pytest.mark.slow
+def test_goal_in_the_base_frame_is_relative_to_the_robot(harness):
+    h = harness
+    h.spin(0.5)
+    x, y, yaw = h.x, h.y, h.yaw
+    h.send_goal((2.0, 0.5), frame='base_link')
+    expected = (x + 2.0 * math.cos(yaw) - 0.5 * math.sin(yaw),
+                y + 2.0 * math.sin(yaw) + 0.5 * math.cos(yaw))
+
+    def moved():
+        goal = [float(v) for v in h.diags[-1]['goal'].split(',')]
+        return math.hypot(goal[0] - expected[0], goal[1] - expected[1]) < 0.1
+
+    assert h.spin(3.0, until=moved), (expected, h.diags[-1]['goal'])
+
+
+@pytest.mark.slow
 def test_sigint_exits_cleanly(harness):
     os.killpg(harness.proc.pid, signal.SIGINT)
     assert harness.proc.wait(timeout=20) == 0, harness.log.read_text()[-3000:]

@@ -443,10 +443,10 @@ def test_goal_change_during_planning_discards_the_plan(terrain_grid):
 
 def test_pose_history_and_sensor_transform():
     history = PoseHistory(size=10)
-    assert history.nearest(0.0, 1.0) is None
+    assert history.nearest(0.0, 1.0) is None and history.latest() is None
     for k in range(20):
         history.add(State(float(k), 0.0, yaw=0.1 * k), 0.1 * k)
-    assert history.nearest(1.44, 0.1).x == 14.0
+    assert history.nearest(1.44, 0.1).x == 14.0 and history.latest().x == 19.0
     assert history.nearest(0.5, 0.1) is None  # older than the history
     assert history.nearest(5.0, 0.1) is None
     history.add(State(-1.0, 0.0), 0.0)  # clock reset

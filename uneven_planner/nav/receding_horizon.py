@@ -250,6 +250,10 @@ class PoseHistory:
         self._stamps.append(float(stamp))
         self._states.append(state)
 
+    def latest(self) -> Optional[OdomLike]:
+        """Return the newest state, or None."""
+        return self._states[-1] if self._states else None
+
     def nearest(self, stamp: float, max_gap: float) -> Optional[OdomLike]:
         """Return the state nearest in time to ``stamp`` if within ``max_gap`` s, else None."""
         if not self._stamps:
@@ -479,9 +483,14 @@ class RecedingHorizonPlanner:
         with self._lock:
             return None if self._goal is None else (float(self._goal[0]), float(self._goal[1]))
 
-    def pose_at(self, stamp: float, max_gap: float) -> Optional[OdomLike]:
-        """Return the odometry state nearest to ``stamp`` within ``max_gap`` s, or None."""
+    def pose_at(self, stamp: Optional[float], max_gap: float) -> Optional[OdomLike]:
+        """Return the odometry state nearest to ``stamp`` within ``max_gap`` s, or None.
+
+        ``stamp`` None asks for the newest state, however old.
+        """
         with self._lock:
+            if stamp is None:
+                return self.history.latest()
             return self.history.nearest(stamp, max_gap)
 
     # ------------------------------------------------------------------ safety gate

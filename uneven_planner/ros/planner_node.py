@@ -495,8 +495,7 @@ class PlannerNode(Node):
             mount = self._lidar
         else:
             return None
-        gap = math.inf if latest else self._p['cloud_pose_max_gap_s']
-        base = self.rh.pose_at(math.inf if latest else stamp, gap)
+        base = self.rh.pose_at(None if latest else stamp, self._p['cloud_pose_max_gap_s'])
         if base is None:
             return None
         return mount.then(base_extrinsics(base))
