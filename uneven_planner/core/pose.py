@@ -58,6 +58,8 @@ from uneven_planner.core.terrain import FourierTerrain, height_and_gradient, PAT
 from uneven_planner.core.vehicle import Vehicle
 
 MODELS = ('paper', 'reduced', 'wheel', 'wheel3')
+# The best match to the PyBullet Husky in validate-pose (one-sided three-wheel contact).
+DEFAULT_MODEL = 'wheel3'
 DEFAULT_ITERATIONS = {'paper': 6, 'reduced': 5, 'wheel': 5, 'wheel3': 5}
 STANCE_ITERATIONS = 3  # Newton iterations per three-wheel stance, from the four-wheel solution
 GRID_RESOLUTION = 0.05  # metres
@@ -400,9 +402,16 @@ def _residual_vector(model, u, theta, mask):
 
 
 def _optimality(model, u, theta, mask):
-    """grad_u 1/2 ||g||^2 = J^T g, the condition the implicit gradients differentiate."""
-    g, pullback = jax.vjp(lambda v: _residual_vector(model, v, theta, mask), u)
-    return pullback(g)[0]
+    """grad_u 1/2 ||g||^2 = J^T g, the condition the implicit gradients differentiate.
+
+    For the 3-unknown models J comes from forward mode (three scalar JVPs): differentiating
+    that again (forward over forward) compiles several times faster than over a VJP.
+    """
+    if model == 'paper':
+        g, pullback = jax.vjp(lambda v: _paper_residuals(v, theta), u)
+        return pullback(g)[0]
+    g, jac = _columns(lambda v: _GAPS[model](v, theta) * mask, (u[0], u[1], u[2]))
+    return jnp.stack([jnp.sum(c * g) for c in jac])
 
 
 def _columns(fun, u):
@@ -514,13 +523,18 @@ def _flat_start(theta):
 
 
 def _iterate(step, u, iterations):
-    """Run ``iterations`` solver steps on the tuple u; returns u and the last step's size."""
-    last = jnp.full((), jnp.inf, u[0].dtype)
-    for _ in range(iterations):
-        new = step(u)
-        last = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(a - b)) for a, b in zip(new, u)])
-        u = new
-    return u, last
+    """Run ``iterations`` solver steps on the tuple u; returns u and the last step's size.
+
+    A loop rather than unrolled steps keeps the compile time short (the unrolled graph took
+    10x longer to compile) at ~a microsecond per iteration.
+    """
+    def body(_, carry):
+        v, _ = carry
+        new = step(v)
+        last = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(a - b)) for a, b in zip(new, v)])
+        return new, last
+
+    return jax.lax.fori_loop(0, iterations, body, (u, jnp.full((), jnp.inf, u[0].dtype)))
 
 
 def _predict_one(model, iterations, unrolled, theta, warm):

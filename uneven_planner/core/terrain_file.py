@@ -11,13 +11,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 import os
 from typing import Union
+import zipfile
 
 import numpy as np
+from uneven_planner.errors import UserError
 
 PathLike = Union[str, os.PathLike]
 
 
-class TerrainFileError(ValueError):
+class TerrainFileError(UserError, ValueError):
     """A terrain file or grid that cannot be used; ``str()`` is a one-line user message."""
 
 
@@ -179,6 +181,8 @@ def load_terrain(path: PathLike) -> TerrainGrid:
         raise TerrainFileError(f'terrain file {name!r} does not exist')
     if not os.path.isfile(name):
         raise TerrainFileError(f'terrain file {name!r} is not a regular file')
+    if not zipfile.is_zipfile(name):
+        raise TerrainFileError(f'terrain file {name!r} is not an .npz (zip) archive')
     try:
         data = np.load(name, allow_pickle=False)
         if not isinstance(data, np.lib.npyio.NpzFile):
