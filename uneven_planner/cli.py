@@ -206,7 +206,10 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command (also used to document the CLI)."""
     from uneven_planner.core.pose import DEFAULT_MODEL, MODELS
     from uneven_planner.sim.terrains import KINDS
-    parser = _Parser(prog='uneven-planner', description='Stable trajectories on uneven terrain for a Husky: pose prediction and validation, planning, closed-loop simulation, benchmarks.')
+    parser = _Parser(prog='uneven-planner',
+                     description='Stable trajectories on uneven terrain for a Husky: pose '
+                                 'prediction and validation, planning, closed-loop '
+                                 'simulation, benchmarks.')
     sub = parser.add_subparsers(dest='command', metavar='COMMAND', parser_class=_Parser)
     sub.required = True
 
