@@ -293,12 +293,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 USER_ERRORS: tuple[type[BaseException], ...] = (UserError,)
+COORDINATE_OPTIONS = ('--start', '--goal', '--center')
+
+
+def _join_negative_coordinates(argv: Sequence[str]) -> list[str]:
+    """Let ``--start -2,1,0`` work: argparse would take ``-2,1,0`` for an option."""
+    args = list(argv)
+    out = []
+    i = 0
+    while i < len(args):
+        value = args[i + 1] if i + 1 < len(args) else ''
+        if args[i] in COORDINATE_OPTIONS and value[:1] == '-' and value[1:2] in '0123456789.':
+            out.append(f'{args[i]}={args[i + 1]}')
+            i += 2
+        else:
+            out.append(args[i])
+            i += 1
+    return out
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; returns the exit status (0, or 2 for a user error)."""
     try:
-        args = build_parser().parse_args(argv)
+        argv = sys.argv[1:] if argv is None else argv
+        args = build_parser().parse_args(_join_negative_coordinates(argv))
         func: Callable[[argparse.Namespace], None] = args.func
         func(args)
     except USER_ERRORS as exc:

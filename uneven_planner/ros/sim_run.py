@@ -1,7 +1,7 @@
 """``uneven-planner sim``: the sim and the planner as separate processes, one goal, a report.
 
-Both nodes are started as child processes (``python -m uneven_planner.ros.<node> --ros-args
-...``) on a private ROS_DOMAIN_ID, so they talk over real ROS 2 topics exactly as on a robot;
+Both nodes are started as child processes (their console scripts ``husky_sim_node`` and
+``planner_node --ros-args ...``, else ``python -m uneven_planner.ros.<node>``) on a private ROS_DOMAIN_ID, so they talk over real ROS 2 topics exactly as on a robot;
 this process only watches the topics (and records them with ``--bag``), sends the goal on
 ``goal_pose`` once the planner drives ``cmd_vel`` (it does so only after its JAX functions
 are compiled), and ends the run on reached, tipped or timeout. Every child is stopped for sure:
@@ -70,7 +70,9 @@ class _Child:
 
     def __init__(self, name: str, module: str, params_file: str, overrides: dict,
                  env: dict, log: IO[bytes]) -> None:
-        cmd = [sys.executable, '-m', module, '--ros-args', '--params-file', params_file]
+        script = Path(sys.executable).with_name(name)  # the console script, as a user runs it
+        launcher = [str(script)] if script.is_file() else [sys.executable, '-m', module]
+        cmd = launcher + ['--ros-args', '--params-file', params_file]
         for key, value in overrides.items():
             cmd += ['-p', f'{key}:={_ros_value(value)}']
         self.name = name
