@@ -1,0 +1,54 @@
+"""Closed loop over real ROS 2 topics: `uneven-planner sim` drives the PyBullet Husky to a goal.
+
+Both nodes run as separate processes (their console scripts with --ros-args); this test only
+reads the report and checks that no child process is left behind.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from uneven_planner.core.terrain_file import save_terrain
+from uneven_planner.sim.terrains import make_terrain
+
+
+def _processes_mentioning(text):
+    found = []
+    for pid in os.listdir('/proc'):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f'/proc/{pid}/cmdline', 'rb') as handle:
+                cmdline = handle.read().replace(b'\0', b' ').decode(errors='replace')
+        except OSError:
+            continue
+        if text in cmdline:
+            found.append((int(pid), cmdline))
+    return found
+
+
+@pytest.mark.slow
+def test_sim_reaches_a_goal_beyond_one_patch(tmp_path):
+    terrain = tmp_path / 'closed_loop_hills.npz'
+    save_terrain(terrain, make_terrain('hills', seed=4, size=24.0))
+    report_path, plot_path = tmp_path / 'report.json', tmp_path / 'report.png'
+    proc = subprocess.run(
+        [sys.executable, '-m', 'uneven_planner', 'sim', '--terrain', str(terrain),
+         '--start', '-4.5,0,0', '--goal', '4.5,0.5', '--timeout', '150',
+         '--out', str(report_path), '--plot', str(plot_path)],
+        capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    report = json.loads(report_path.read_text())
+    assert report['reached'], report['outcome']
+    assert not report['tipped']
+    assert report['final_distance_m'] <= 0.5
+    assert report['replans'] >= 2  # the goal is 9 m away: more than one patch
+    assert report['cmd_vel_rate_hz'] >= 20.0
+    for key in ('time_s', 'min_tipover_angle_deg', 'max_abs_roll_deg', 'max_abs_pitch_deg'):
+        assert report[key] is not None
+    assert set(report['replan_latency_ms']) == {'p50', 'p95', 'max'}
+    assert plot_path.stat().st_size > 10_000
+    assert _processes_mentioning(str(terrain)) == []
