@@ -122,6 +122,20 @@ def test_warm_start_reaches_the_cold_solution(grid):
     assert float(warm.total) == pytest.approx(float(reference.total), rel=1e-6)
 
 
+def test_planning_frame_is_a_rigid_motion(grid):
+    # xi written in a rotated, shifted frame gives the world trajectory of the moved xi,
+    # and the same costs (c_r is invariant, c_s sees the same world poses).
+    frame = jnp.array([0.4, -0.3, 0.6])
+    c, s = np.cos(0.6), np.sin(0.6)
+    local = np.asarray(_bent(0.7)).reshape(2, -1).T
+    world = (np.array([0.4, -0.3]) + local @ np.array([[c, s], [-s, c]])).T.reshape(-1)
+    a = evaluate(_bent(0.7), BASIS, grid, VEHICLE, CONFIG, None, None, frame)
+    b = evaluate(jnp.asarray(world), BASIS, grid, VEHICLE, CONFIG)
+    np.testing.assert_allclose(a.pos, b.pos, atol=1e-12)
+    np.testing.assert_allclose(a.yaw, b.yaw, atol=1e-9)
+    assert float(a.total) == pytest.approx(float(b.total), rel=1e-9)
+
+
 def test_diagnostics(grid):
     one = evaluate(_bent(1.0), BASIS, grid, VEHICLE, CONFIG)
     report = costs.diagnostics(one)

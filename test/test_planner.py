@@ -5,9 +5,10 @@ import json
 import numpy as np
 import pytest
 from uneven_planner.core.patch import fit_patch, footprint_reach
-from uneven_planner.core.planner import (bench_plan, plan_result_to_json, Planner,
-                                         PlannerConfig, PlanResult)
-from uneven_planner.core.planning_problem import patch_bounds, PlanningProblem
+from uneven_planner.core.planner import (bench_plan, goal_aligned_problem,
+                                         plan_result_to_json, Planner, PlannerConfig,
+                                         PlanResult, transform_xi, WORLD)
+from uneven_planner.core.planning_problem import patch_bounds, PlanningError, PlanningProblem
 from uneven_planner.core.pose import terrain_grid
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.plots import plot_plan
@@ -80,6 +81,38 @@ def test_grid_input_gives_the_same_plan(planner, hazard, plan):
     # A float64 grid instead of the facade's float32-built one: the same plan to ~1e-3.
     on_grid = planner.plan(terrain_grid(hazard[1]), _problem())
     assert on_grid.min_tipover_angle_deg == pytest.approx(plan.min_tipover_angle_deg, abs=0.05)
+
+
+def test_goal_aligned_frame(planner, hazard, plan):
+    # A diagonal query 6.2 m long: outside the axis-aligned square of the patch, inside the
+    # rectangle elongated towards the goal.
+    start, goal = (-2.2, -2.2), (2.2, 2.2)
+    problem, frame = goal_aligned_problem((0.0, 0.0), start, (0.0, 0.0), (0.0, 0.0), goal,
+                                          margin=footprint_reach(VEHICLE))
+    assert frame == pytest.approx((0.0, 0.0, np.pi / 4))
+    assert problem.start_pos == pytest.approx((-np.hypot(2.2, 2.2), 0.0))
+    half = np.asarray(problem.upper_xy)
+    assert np.hypot(*half) == pytest.approx(7.0 - footprint_reach(VEHICLE))
+    assert half[0] > 5.5 and half[1] > 3.0
+    result = planner.plan(hazard[1], problem, warm=plan, frame=frame)  # warm from the world
+    assert result.ok and result.frame == frame
+    assert np.hypot(*(result.pos[0] - start)) < 0.01  # the trajectory is in the world
+    assert np.hypot(*(result.pos[-1] - goal)) < 0.01
+    local = transform_xi(result.xi, frame, WORLD)
+    np.testing.assert_allclose(local.reshape(2, -1)[:, 0], start, atol=1e-6)
+    assert plan_result_to_json(result)['frame'] == pytest.approx(list(frame))
+    with pytest.raises(PlanningError):
+        goal_aligned_problem((0.0, 0.0), (0.0, 0.0), (0, 0), (0, 0), (6.6, 0.0))
+
+
+def test_transform_xi_round_trip():
+    rng = np.random.default_rng(0)
+    xi = rng.normal(size=22)
+    a, b = (1.0, -2.0, 0.7), (-0.5, 0.3, -2.1)
+    np.testing.assert_allclose(transform_xi(transform_xi(xi, a, b), b, a), xi, atol=1e-12)
+    moved = transform_xi(xi, WORLD, (1.0, 2.0, np.pi / 2))  # a frame at (1, 2), x along +y
+    np.testing.assert_allclose(moved[:11], xi[11:] - 2.0, atol=1e-12)
+    np.testing.assert_allclose(moved[11:], 1.0 - xi[:11], atol=1e-12)
 
 
 def test_json_matches_design(plan):

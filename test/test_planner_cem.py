@@ -40,7 +40,8 @@ def test_fixed_key_is_deterministic_and_lowers_the_cost(planner, hazard):
     other = planner.solve(hazard, PROBLEM, jax.random.PRNGKey(8))
     assert np.max(np.abs(other.xi - first.xi)) > 1e-6
     straight = PROBLEM.initial_guess(BASIS)
-    before = float(planner.evaluate(np.stack([straight, first.xi]), hazard).total[0])
+    before = float(planner.evaluate(np.stack([straight, first.xi]), hazard,
+                                    np.zeros(3)).total[0])
     assert float(first.evaluation.total) < 0.7 * before
     assert first.iterations == SETTINGS.iterations and len(first.history) == SETTINGS.iterations
     # The best sample of a batch never gets worse than the previous batches' best by much:
@@ -77,7 +78,8 @@ def test_nan_costs_rank_last_and_bounds_are_penalised(planner, hazard):
     broken[5] = np.nan
     batch = jnp.asarray(np.stack([xi0, outside, broken]))
     total = np.asarray(jax.jit(planner.batch_cost)(
-        batch, hazard, jnp.asarray(PROBLEM.lower_xy), jnp.asarray(PROBLEM.upper_xy)))
+        batch, hazard, jnp.asarray(PROBLEM.lower_xy), jnp.asarray(PROBLEM.upper_xy),
+        jnp.zeros(3)))
     assert np.isfinite(total[0]) and total[2] == np.inf
     assert total[1] > total[0] + planner.settings.bound_penalty
 

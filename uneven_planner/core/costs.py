@@ -89,8 +89,9 @@ class Evaluation:
     """Everything the objective computes for one xi; a pytree (add leading axes to batch).
 
     Attributes:
-        pos, vel, acc: (K, 2) planar positions (m), velocities (m/s), accelerations (m/s^2).
-        yaw: (K,) robust heading, radians.
+        pos, vel, acc: (K, 2) planar positions (m), velocities (m/s), accelerations (m/s^2),
+            in the world.
+        yaw: (K,) robust heading in the world, radians.
         pose: predicted poses (``pose.Pose`` with (K,) fields).
         theta: (K, 4) force-angle margins, radians (left, rear, right, front edges).
         kinematic: c_r.
@@ -120,9 +121,21 @@ def warm_start(evaluation: Evaluation) -> tuple[jax.Array, jax.Array, jax.Array]
     return p.z, p.roll, p.pitch
 
 
+def to_world(frame: jax.Array, pos: jax.Array, vel: jax.Array,
+             acc: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Planar positions, velocities, accelerations (..., 2) from a planning frame to the world.
+
+    ``frame`` is (x, y, yaw) of the frame's origin and x axis in the world: p_w = o + R p.
+    """
+    c, s = jnp.cos(frame[2]), jnp.sin(frame[2])
+    rot_t = jnp.stack([jnp.stack([c, s]), jnp.stack([-s, c])])  # R^T, for row vectors
+    return frame[:2] + pos @ rot_t, vel @ rot_t, acc @ rot_t
+
+
 def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
                 vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
-                iterations: Optional[int] = None) -> Evaluation:
+                iterations: Optional[int] = None,
+                frame: Optional[jax.Array] = None) -> Evaluation:
     """Trajectory, poses, margins and cost terms of one xi (22,); jit- and vmap-compatible.
 
     Args:
@@ -135,11 +148,17 @@ def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terra
             the previous outer iterate's poses); gradients do not flow through it.
         iterations: Gauss-Newton iterations (None: ``config.pose_iterations``); fewer suffice
             from a warm start.
+        frame: optional (3,) (x, y, yaw) of the frame xi is expressed in (see ``to_world``);
+            None: the world. c_r does not depend on it (accelerations and curvature are
+            invariant under rigid motions).
 
     Returns:
-        The ``Evaluation``; differentiate ``.total`` for the planner's gradient.
+        The ``Evaluation``, positions and headings in the world; differentiate ``.total``
+        for the planner's gradient.
     """
     pos, vel, acc = evaluate(basis, xi)
+    if frame is not None:
+        pos, vel, acc = to_world(frame, pos, vel, acc)
     travel = pos[-1] - pos[0]
     fallback = jnp.arctan2(travel[1], travel[0])
     yaw = robust_heading(vel, config.min_speed, fallback)
@@ -162,23 +181,27 @@ def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terra
 
 
 def evaluate_batch(xis: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
-                   vehicle: Vehicle, config: CostConfig) -> Evaluation:
+                   vehicle: Vehicle, config: CostConfig,
+                   frame: Optional[jax.Array] = None) -> Evaluation:
     """``evaluate_xi`` (cold pose solve) vmapped over a batch of coefficients (B, 22)."""
-    return jax.vmap(lambda xi: evaluate_xi(xi, basis, terrain, vehicle, config))(xis)
+    return jax.vmap(lambda xi: evaluate_xi(xi, basis, terrain, vehicle, config,
+                                           frame=frame))(xis)
 
 
 def total_cost(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
                vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
-               iterations: Optional[int] = None) -> jax.Array:
+               iterations: Optional[int] = None,
+               frame: Optional[jax.Array] = None) -> jax.Array:
     """The scalar objective c_r + w_stability c_s of ``evaluate_xi``."""
-    return evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations).total
+    return evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations, frame).total
 
 
 def cost_and_evaluation(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
                         vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
-                        iterations: Optional[int] = None) -> tuple[jax.Array, Evaluation]:
+                        iterations: Optional[int] = None,
+                        frame: Optional[jax.Array] = None) -> tuple[jax.Array, Evaluation]:
     """(total, evaluation): the has_aux form for ``jax.value_and_grad``."""
-    evaluation = evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations)
+    evaluation = evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations, frame)
     return evaluation.total, evaluation
 
 

@@ -7,6 +7,13 @@ compiles every jitted function for the fixed shapes (K samples, the 5 cm terrain
 tabulates the fitted Fourier model on that grid (or takes a grid), optimises, re-evaluates
 the chosen trajectory with a cold pose solve and returns a ``PlanResult`` of NumPy arrays.
 
+Planning frame: the paper bounds x_k, y_k by an axis-aligned box. ``plan`` also takes the
+query in a rotated and shifted frame (``goal_aligned_problem``: x axis from the start to the
+goal), where the box inscribed in the 7 m patch can be a 6 m x 3.6 m rectangle elongated
+towards the goal instead of the 4.95 m square; ``PlanningProblem`` keeps its meaning (an
+axis-aligned box in the coordinates it is written in) and the trajectory comes back in the
+world.
+
 Defaults, measured on the generated terrains (start (-3.5, 0), goal (3.5, 0)): the pose
 model ``'reduced'`` (point contacts under the hubs; 5x cheaper gradients than ``'wheel'`` on
 the CPU), w_stability 20, epsilon 36 deg, w_theta 0.2 (the paper's larger value).
@@ -27,14 +34,16 @@ from uneven_planner.core import pose as pose_model
 from uneven_planner.core.patch import footprint_reach
 from uneven_planner.core.planner_cem import CEMPlanner, CEMSettings
 from uneven_planner.core.planner_gd import GDSettings, GradientPlanner
-from uneven_planner.core.planning_problem import PlanningProblem
+from uneven_planner.core.planning_problem import PlanningError, PlanningProblem
 from uneven_planner.core.projection import Projector
-from uneven_planner.core.terrain import FourierTerrain
+from uneven_planner.core.terrain import FourierTerrain, PATCH_RADIUS
 from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES, fit_ridge
 from uneven_planner.core.trajectory import make_basis
 from uneven_planner.core.vehicle import Vehicle
 
 METHODS = ('gd', 'cem')
+Frame = tuple[float, float, float]
+WORLD: Frame = (0.0, 0.0, 0.0)
 # Tolerances of PlanResult.ok: boundary positions (m) and the box (m).
 ENDPOINT_TOLERANCE = 0.01
 BOUND_TOLERANCE = 1e-3
@@ -63,6 +72,7 @@ class PlannerConfig:
         pose_model: one of ``pose.MODELS``.
         warm_iterations: GD's Gauss-Newton iterations from the previous iterate's poses.
         detours: GD's lateral offsets (m) of the candidate starts besides the straight path.
+        starts: GD's candidates that descend side by side.
         num_steps: trajectory samples K (paper: 100).
         dt: seconds between samples (paper: 0.2).
         order: polynomial degree per axis (paper: 10).
@@ -89,6 +99,7 @@ class PlannerConfig:
     pose_model: str = 'reduced'
     warm_iterations: int = 2
     detours: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)
+    starts: int = 2
     num_steps: int = 100
     dt: float = 0.2
     order: int = 10
@@ -149,7 +160,8 @@ class PlannerConfig:
         """The gradient descent's options."""
         return GDSettings(iterations=self.iterations, learning_rate=self.learning_rate,
                           momentum=self.momentum, rtol=self.rtol, xtol=self.xtol,
-                          warm_iterations=self.warm_iterations, detours=self.detours)
+                          warm_iterations=self.warm_iterations, detours=self.detours,
+                          starts=self.starts)
 
     def cem_settings(self) -> CEMSettings:
         """The CEM's options."""
@@ -182,7 +194,9 @@ class PlanResult:
         ok: finite, starts and ends within 1 cm of the start and goal, inside the bounds.
         xi: (22,) the plan's coefficients (warm-start the next plan with the result).
         history: objective per iteration (GD) / best sample per iteration (CEM).
-        problem: the query (start state, goal, bounds).
+        problem: the query (start state, goal, bounds), in ``frame``.
+        frame: (x, y, yaw) in the world of the planning frame of ``problem`` and ``xi``;
+            (0, 0, 0) for a query in the world. The arrays above are in the world.
     """
 
     times: np.ndarray
@@ -207,6 +221,7 @@ class PlanResult:
     xi: np.ndarray
     history: tuple[float, ...]
     problem: PlanningProblem
+    frame: Frame
 
 
 Warm = Union[PlanResult, np.ndarray, None]
@@ -264,22 +279,31 @@ class Planner:
         self.compile_time_s = time.perf_counter() - started
         return self.compile_time_s
 
-    def plan(self, terrain: pose_model.Terrain, problem: PlanningProblem,
-             warm: Warm = None) -> PlanResult:
+    def plan(self, terrain: pose_model.Terrain, problem: PlanningProblem, warm: Warm = None,
+             frame: Optional[Frame] = None) -> PlanResult:
         """Optimise one query on a fitted terrain (``FourierTerrain`` or its grid).
 
-        ``warm`` is a previous ``PlanResult`` (or its xi): GD adds it to its candidate starts,
-        CEM centres its first batch on it; either way it is re-projected onto this problem.
+        Args:
+            terrain: the fitted patch (world frame).
+            problem: the query, in ``frame``.
+            warm: a previous ``PlanResult`` (moved into ``frame`` if it was planned in
+                another) or a bare xi in ``frame``: GD adds it to its candidate starts, CEM
+                centres its first batch on it; it is re-projected onto this problem.
+            frame: (x, y, yaw) in the world of the frame ``problem`` is written in, e.g. from
+                ``goal_aligned_problem``; None: the world. The box bounds the positions along
+                that frame's axes; the result's trajectory is in the world either way.
         """
         started = time.perf_counter()
+        frame = WORLD if frame is None else tuple(float(v) for v in frame)
         grid = self.prepare(terrain)
-        warm_xi = warm.xi if isinstance(warm, PlanResult) else warm
+        if isinstance(warm, PlanResult):
+            warm = transform_xi(warm.xi, warm.frame, frame)
         if isinstance(self._optimizer, GradientPlanner):
-            solution = self._optimizer.solve(grid, problem, warm_xi)
+            solution = self._optimizer.solve(grid, problem, warm, np.asarray(frame))
             batch = 0
         else:
             key = jax.random.PRNGKey(self.config.seed)
-            solution = self._optimizer.solve(grid, problem, key, warm_xi)
+            solution = self._optimizer.solve(grid, problem, key, warm, np.asarray(frame))
             batch = self.config.batch
         evaluation = solution.evaluation
         solve_time = time.perf_counter() - started
@@ -296,8 +320,8 @@ class Planner:
             iterations=solution.iterations, solve_time_s=solve_time,
             compile_time_s=self.compile_time_s, method=self.config.method, batch=batch,
             use_stability=self.config.use_stability, converged=solution.converged,
-            ok=_feasible(pos, evaluation, problem), xi=np.asarray(solution.xi),
-            history=solution.history, problem=problem)
+            ok=_feasible(pos, evaluation, problem, frame), xi=np.asarray(solution.xi),
+            history=solution.history, problem=problem, frame=frame)
 
 
 @jax.jit
@@ -310,12 +334,65 @@ def _float32_grid(terrain: FourierTerrain) -> pose_model.TerrainGrid:
         resolution=jnp.asarray(pose_model.GRID_RESOLUTION, jnp.float64))
 
 
-def _feasible(pos: np.ndarray, evaluation: costs.Evaluation, problem: PlanningProblem) -> bool:
-    """Finite, on the start and the goal to 1 cm, inside the bounds to 1 mm."""
+def transform_xi(xi: np.ndarray, from_frame: Frame, to_frame: Frame) -> np.ndarray:
+    """Coefficients xi (22,) of a trajectory re-expressed from one planning frame in another.
+
+    Exact: Bernstein coefficients are control points, and the curve of rigidly moved control
+    points is the rigidly moved curve.
+    """
+    points = np.asarray(xi, dtype=float).reshape(2, -1).T
+    world = np.asarray(costs.to_world(np.asarray(from_frame), points, points, points)[0])
+    c, s = math.cos(to_frame[2]), math.sin(to_frame[2])
+    local = (world - np.asarray(to_frame[:2])) @ np.array([[c, -s], [s, c]])
+    return local.T.reshape(-1)
+
+
+def goal_aligned_problem(center: tuple[float, float], start_pos: tuple[float, float],
+                         start_vel: tuple[float, float], start_acc: tuple[float, float],
+                         goal_pos: tuple[float, float], radius: float = PATCH_RADIUS,
+                         margin: float = 0.0,
+                         width_fraction: float = 0.514) -> tuple[PlanningProblem, Frame]:
+    """A query in the frame at ``center`` whose x axis points from the start to the goal.
+
+    The paper bounds x_k, y_k by a box; in this frame the box inscribed in the patch circle
+    (radius - margin) can be a rectangle elongated towards the goal: half sizes (L, W) with
+    L^2 + W^2 = (radius - margin)^2 and W = ``width_fraction`` (radius - margin), 6.0 m x
+    3.6 m for the full 7 m patch (the axis-aligned square: 4.95 m x 4.95 m). Goals up to L
+    from the centre in any direction are then reachable, at the price of lateral room.
+
+    Returns:
+        (problem, frame): pass both to ``Planner.plan``; PlanningError as for any query
+        (e.g. a goal beyond L).
+    """
+    if not 0.0 < width_fraction < 1.0:
+        raise PlanningError(f'width_fraction must be in (0, 1), got {width_fraction!r}')
+    reach = radius - margin
+    if not (math.isfinite(reach) and reach > 0.0 and margin >= 0.0):
+        raise PlanningError(f'the patch radius ({radius!r}) must exceed the margin ({margin!r})')
+    travel = np.subtract(goal_pos, start_pos)
+    yaw = float(np.arctan2(travel[1], travel[0])) if np.hypot(*travel) > 1e-9 else 0.0
+    frame = (float(center[0]), float(center[1]), yaw)
+    c, s = math.cos(yaw), math.sin(yaw)
+    to_local = np.array([[c, -s], [s, c]])  # row vectors: v_local = v_world @ R
+
+    def local(point, origin=(0.0, 0.0)):
+        return tuple(float(v) for v in (np.subtract(point, origin) @ to_local))
+
+    half = np.array([math.sqrt(1.0 - width_fraction ** 2), width_fraction]) * reach
+    problem = PlanningProblem(local(start_pos, center), local(start_vel), local(start_acc),
+                              local(goal_pos, center), -half, half)
+    return problem, frame
+
+
+def _feasible(pos: np.ndarray, evaluation: costs.Evaluation, problem: PlanningProblem,
+              frame: Frame) -> bool:
+    """Finite, on the start and the goal to 1 cm, inside the bounds to 1 mm (in ``frame``)."""
     arrays = [pos, evaluation.yaw, evaluation.theta, evaluation.pose.z, evaluation.pose.roll,
               evaluation.pose.pitch]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         return False
+    c, s = math.cos(frame[2]), math.sin(frame[2])
+    pos = (pos - np.asarray(frame[:2])) @ np.array([[c, -s], [s, c]])
     ends = (np.hypot(*(pos[0] - problem.start_pos)) < ENDPOINT_TOLERANCE
             and np.hypot(*(pos[-1] - problem.goal_pos)) < ENDPOINT_TOLERANCE)
     inside = (np.all(pos >= np.asarray(problem.lower_xy) - BOUND_TOLERANCE)
@@ -350,6 +427,7 @@ def plan_result_to_json(result: PlanResult) -> dict[str, Any]:
         'use_stability': bool(result.use_stability),
         'converged': bool(result.converged),
         'ok': bool(result.ok),
+        'frame': [float(v) for v in result.frame],
         'costs': {'kinematic': float(result.kinematic_cost),
                   'stability': float(result.stability_cost),
                   'total': float(result.total_cost)},

@@ -80,7 +80,7 @@ class CEMSolution:
 
     Attributes:
         xi: (22,) projected coefficients returned.
-        evaluation: its ``costs.Evaluation`` (cold pose solve), NumPy arrays.
+        evaluation: its ``costs.Evaluation`` (cold pose solve, world frame), NumPy arrays.
         iterations: CEM iterations run.
         converged: whether the sampling distribution collapsed (largest sigma at most
             twice ``min_std`` plus 1 cm).
@@ -109,9 +109,9 @@ class CEMPlanner:
         eigval, eigvec = np.linalg.eigh(null_space_projector(basis))
         self._null = jnp.asarray(eigvec[:, eigval > 0.5])  # (22, 22 - rank A_eq), orthonormal
         self._search = jax.jit(self._search_impl)
-        # evaluate(xis (B, 22), terrain): jitted cold ``costs.evaluate_batch``.
-        self.evaluate = jax.jit(lambda xis, terrain: costs.evaluate_batch(
-            xis, basis, terrain, vehicle, cost))
+        # evaluate(xis (B, 22), terrain, frame (3,)): jitted cold ``costs.evaluate_batch``.
+        self.evaluate = jax.jit(lambda xis, terrain, frame: costs.evaluate_batch(
+            xis, basis, terrain, vehicle, cost, frame))
 
     def sample(self, key: jax.Array, xi0: jax.Array, mean: jax.Array,
                std: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -123,17 +123,21 @@ class CEMPlanner:
                                            dtype=xi0.dtype)
         return z, xi0 + z @ self._null.T
 
-    def batch_cost(self, xis: jax.Array, terrain: Terrain, lower: jax.Array,
-                   upper: jax.Array) -> jax.Array:
-        """Objective of a batch (B, 22) plus ``bound_penalty`` x bound violation; NaN as +inf."""
-        total = costs.evaluate_batch(xis, self.basis, terrain, self.vehicle, self.cost).total
+    def batch_cost(self, xis: jax.Array, terrain: Terrain, lower: jax.Array, upper: jax.Array,
+                   frame: jax.Array) -> jax.Array:
+        """Objective of a batch (B, 22) plus ``bound_penalty`` x bound violation; NaN as +inf.
+
+        xis, lower and upper are in the planning ``frame`` ((x, y, yaw) in the world).
+        """
+        total = costs.evaluate_batch(xis, self.basis, terrain, self.vehicle, self.cost,
+                                     frame).total
         pos = jnp.einsum('kj,baj->bka', self.basis.W, xis.reshape(xis.shape[0], 2, -1))
         violation = (jnp.sum(jnp.maximum(lower - pos, 0.0), axis=(1, 2))
                      + jnp.sum(jnp.maximum(pos - upper, 0.0), axis=(1, 2)))
         total = total + self.settings.bound_penalty * violation
         return jnp.where(jnp.isnan(total), jnp.inf, total)
 
-    def _search_impl(self, key, xi0, terrain, lower, upper):
+    def _search_impl(self, key, xi0, terrain, lower, upper, frame):
         """The CEM loop: the final mean, the best sample, the final largest sigma, the history."""
         s = self.settings
         dim = self._null.shape[1]
@@ -141,7 +145,7 @@ class CEMPlanner:
         def iteration(carry, key):
             mu, sigma, best_xi, best = carry
             z, xis = self.sample(key, xi0, mu, sigma)
-            total = self.batch_cost(xis, terrain, lower, upper)
+            total = self.batch_cost(xis, terrain, lower, upper, frame)
             order = jnp.argsort(total)
             elites = z[order[:s.num_elites]]
             mu = s.smoothing * mu + (1.0 - s.smoothing) * elites.mean(axis=0)
@@ -159,17 +163,23 @@ class CEMPlanner:
         return xi0 + self._null @ mu, best_xi, jnp.max(sigma), history
 
     def solve(self, terrain: Terrain, problem: PlanningProblem, key: jax.Array,
-              warm: Optional[np.ndarray] = None) -> CEMSolution:
-        """Search around the projected straight path (or ``warm`` xi) with the PRNG ``key``."""
+              warm: Optional[np.ndarray] = None,
+              frame: Optional[np.ndarray] = None) -> CEMSolution:
+        """Search around the projected straight path (or ``warm`` xi) with the PRNG ``key``.
+
+        ``problem``, ``warm`` and the result are in the planning ``frame`` (x, y, yaw in the
+        world; None: the world).
+        """
+        frame = np.zeros(3) if frame is None else np.asarray(frame, dtype=float)
         straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis, packed(problem)))
         lower, upper = problem.lower_xy, problem.upper_xy
         xi0 = self.projector.project(straight if warm is None else np.asarray(warm, float),
                                      b_eq, lower, upper)
         mean, best_xi, spread, history = self._search(
-            key, xi0, terrain, np.asarray(lower), np.asarray(upper))
+            key, xi0, terrain, np.asarray(lower), np.asarray(upper), frame)
         finalists = np.stack([self.projector.project(np.asarray(xi), b_eq, lower, upper)
                               for xi in (mean, best_xi)])
-        evaluation = jax.device_get(self.evaluate(finalists, terrain))
+        evaluation = jax.device_get(self.evaluate(finalists, terrain, frame))
         totals = np.where(np.isnan(evaluation.total), np.inf, evaluation.total)
         pick = int(np.argmin(totals))
         return CEMSolution(xi=finalists[pick],

@@ -15,13 +15,16 @@ xi_(t+1). Choices, measured on the ``hazard`` terrains:
   moments only see directions the constraints allow; OSQP then only has the bounds to enforce.
 - The pose solve of step t starts from the poses of step t - 1 with ``warm_iterations``
   Gauss-Newton iterations (the iterates move by centimetres, so 2 reach the cold solution).
-- Start: the straight minimum-acceleration path is a local minimum on a symmetric hill or pit
-  (a small lateral shift adds roll before it removes pitch), so the descent starts from the best
-  of a fan of candidates (that path bent sideways by ``detours`` metres, and the warm start)
-  ranked by one batched, gradient-free evaluation.
-- Stopping: the relative cost change below ``rtol`` and the largest coefficient step below
-  ``xtol`` metres for ``patience`` consecutive iterations, or ``iterations``. The best feasible
-  iterate (all iterates are feasible after the projection) is returned.
+- Starts: the straight minimum-acceleration path is a local minimum on a symmetric hill or
+  pit (a small lateral shift adds roll before it removes pitch), so candidates (that path
+  bent sideways by ``detours`` metres, and the warm start) are ranked by one batched,
+  gradient-free evaluation, and the best ``starts`` of them descend side by side (the step is
+  vmapped over them). Two starts found lower costs than one on ridges and ditches (where the
+  best-ranked start is often the wrong side of a crest); three found nothing more.
+- Stopping: for every start, the relative cost change below ``rtol`` and the largest
+  coefficient step below ``xtol`` metres for ``patience`` consecutive iterations, or
+  ``iterations``. The best feasible iterate of all starts (all iterates are feasible after
+  the projection) is returned.
 """
 
 from __future__ import annotations
@@ -58,6 +61,7 @@ class GDSettings:
         warm_iterations: Gauss-Newton iterations of the pose solve from the previous poses.
         detours: lateral offsets (metres, left positive) of the candidate starts besides the
             straight path; empty for the straight path only.
+        starts: candidates that descend side by side (the best-ranked ones).
     """
 
     iterations: int = 25
@@ -69,11 +73,17 @@ class GDSettings:
     patience: int = 3
     warm_iterations: int = 2
     detours: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)
+    starts: int = 2
 
     def __post_init__(self) -> None:
         """Reject options the loop cannot use."""
-        if self.iterations < 1 or self.patience < 1 or self.warm_iterations < 1:
-            raise ValueError('iterations, patience and warm_iterations must be at least 1')
+        object.__setattr__(self, 'detours', tuple(float(d) for d in self.detours))
+        if min(self.iterations, self.patience, self.warm_iterations, self.starts) < 1:
+            raise ValueError(
+                'iterations, patience, warm_iterations and starts must be at least 1')
+        if self.starts > len(self.detours) + 2:
+            raise ValueError(f'starts ({self.starts}) exceeds the {len(self.detours) + 2} '
+                             f'candidates')
         for name in ('learning_rate', 'rtol', 'xtol'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
@@ -83,7 +93,6 @@ class GDSettings:
         if not 0.0 < self.final_lr_fraction <= 1.0:
             raise ValueError(
                 f'final_lr_fraction must be in (0, 1], got {self.final_lr_fraction!r}')
-        object.__setattr__(self, 'detours', tuple(float(d) for d in self.detours))
 
 
 @dataclass(frozen=True)
@@ -92,10 +101,12 @@ class GDSolution:
 
     Attributes:
         xi: (22,) best feasible coefficients found.
-        evaluation: its ``costs.Evaluation`` with a cold pose solve, NumPy arrays.
+        evaluation: its ``costs.Evaluation`` with a cold pose solve (world frame), NumPy
+            arrays.
         iterations: outer iterations run.
-        converged: whether the stopping rule held (False: ran out of iterations).
-        history: objective at every iterate, in order.
+        converged: whether the stopping rule held for every start (False: ran out of
+            iterations).
+        history: lowest objective of the starts' iterates, per iteration.
     """
 
     xi: np.ndarray
@@ -161,22 +172,23 @@ class GradientPlanner:
             settings.learning_rate, settings.iterations, alpha=settings.final_lr_fraction)
         self._optimizer = optax.adam(schedule, b1=settings.momentum)
         self._null = jnp.asarray(null_space_projector(basis))
-        self._step = jax.jit(self._step_impl)
+        self._step = jax.jit(jax.vmap(self._step_impl, in_axes=(0, 0, None, 0, None)))
+        self._init = jax.jit(jax.vmap(self._optimizer.init))
         self._rank = jax.jit(self._rank_impl)
 
-    def _step_impl(self, xi, opt_state, terrain, warm):
+    def _step_impl(self, xi, opt_state, terrain, warm, frame):
         """Value and gradient at xi (poses warm-started), then the optimiser's xi_bar."""
         (value, evaluation), grad = jax.value_and_grad(costs.cost_and_evaluation, has_aux=True)(
             xi, self.basis, terrain, self.vehicle, self.cost, warm,
-            self.settings.warm_iterations)
+            self.settings.warm_iterations, frame)
         grad = self._null @ grad
         update, opt_state = self._optimizer.update(grad, opt_state, xi)
         return xi + update, opt_state, value, costs.warm_start(evaluation)
 
-    def _rank_impl(self, candidates, terrain):
+    def _rank_impl(self, candidates, terrain, frame):
         """Objective (NaN as +inf) and cold-start evaluation of a batch of candidates."""
         evaluation = costs.evaluate_batch(candidates, self.basis, terrain, self.vehicle,
-                                          self.cost)
+                                          self.cost, frame)
         total = jnp.where(jnp.isnan(evaluation.total), jnp.inf, evaluation.total)
         return total, evaluation
 
@@ -191,45 +203,58 @@ class GradientPlanner:
                          for xi in raw])
 
     def solve(self, terrain: Terrain, problem: PlanningProblem,
-              warm: Optional[np.ndarray] = None) -> GDSolution:
-        """Descend from the best candidate; ``warm`` (22,) is e.g. the previous plan's xi.
+              warm: Optional[np.ndarray] = None,
+              frame: Optional[np.ndarray] = None) -> GDSolution:
+        """Descend from the best candidates; ``warm`` (22,) is e.g. the previous plan's xi.
 
         The warm start is re-projected onto this problem's boundary conditions and bounds,
-        so a plan from an earlier odometry state is a valid start.
+        so a plan from an earlier odometry state is a valid start. ``problem``, ``warm`` and
+        the result are in the planning ``frame`` (x, y, yaw in the world; None: the world).
         """
         s = self.settings
+        frame = np.zeros(3) if frame is None else np.asarray(frame, dtype=float)
         straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis, packed(problem)))
         lower, upper = problem.lower_xy, problem.upper_xy
         starts = self.candidates(problem, b_eq, straight, warm)
-        totals, evaluation = self._rank(starts, terrain)
-        first = int(np.argmin(np.asarray(totals)))
-        xi = starts[first]
-        pose_warm = tuple(p[first] for p in costs.warm_start(evaluation))
-        opt_state = self._optimizer.init(xi)
-        best_xi, best = xi, math.inf
+        totals, evaluation = self._rank(starts, terrain, frame)
+        totals = np.array(totals)
+        if warm is None:
+            totals[-1] = np.inf  # the straight path's stand-in for the warm start
+        chosen = np.argsort(totals, kind='stable')[:s.starts]
+        xi = starts[chosen]
+        pose_warm = tuple(p[chosen] for p in costs.warm_start(evaluation))
+        opt_state = self._init(xi)
+        best_xi, best = xi.copy(), np.full(len(chosen), np.inf)
+        previous = np.full(len(chosen), np.inf)
+        calm = np.zeros(len(chosen), dtype=int)
         history = []
-        calm = 0
         converged = False
         for _ in range(s.iterations):
-            xi_bar, opt_state, value, pose_warm = self._step(xi, opt_state, terrain, pose_warm)
-            value = float(value)
-            history.append(value)
-            if value < best:
-                best, best_xi = value, xi
+            xi_bar, opt_state, value, pose_warm = self._step(
+                xi, opt_state, terrain, pose_warm, frame)
+            value = np.asarray(value)
+            history.append(float(np.min(value)))
+            better = value < best
+            best[better], best_xi[better] = value[better], xi[better]
             xi_bar = np.asarray(xi_bar)
-            if not (math.isfinite(value) and np.all(np.isfinite(xi_bar))):
+            broken = ~(np.isfinite(value) & np.all(np.isfinite(xi_bar), axis=1))
+            if np.all(broken):
                 break
-            new = self.projector.project(xi_bar, b_eq, lower, upper)
-            step = float(np.max(np.abs(new - xi)))
-            change = (abs(history[-1] - history[-2]) / max(abs(history[-1]), 1e-12)
-                      if len(history) > 1 else math.inf)
-            calm = calm + 1 if change < s.rtol and step < s.xtol else 0
-            xi = new
-            if calm >= s.patience:
+            # A start whose cost or step is not finite stops where it is.
+            new = np.stack([x if bad else self.projector.project(xb, b_eq, lower, upper)
+                            for x, xb, bad in zip(xi, xi_bar, broken)])
+            step = np.max(np.abs(new - xi), axis=1)
+            change = np.abs(value - previous) / np.maximum(np.abs(value), 1e-12)
+            calm = np.where((change < s.rtol) & (step < s.xtol), calm + 1, 0)
+            calm[broken] = s.patience
+            xi, previous = new, value
+            if np.all(calm >= s.patience):
                 converged = True
                 break
+        best_xi = best_xi[int(np.argmin(best))]
         # The cold evaluation of the result reuses the compiled ranking (a batch of copies).
-        _, evaluation = self._rank(np.repeat(best_xi[None], len(starts), axis=0), terrain)
+        _, evaluation = self._rank(np.repeat(best_xi[None], len(starts), axis=0), terrain,
+                                   frame)
         evaluation = jax.tree.map(lambda a: np.asarray(a[0]), evaluation)
         return GDSolution(xi=best_xi, evaluation=evaluation, iterations=len(history),
                           converged=converged, history=tuple(history))
