@@ -162,12 +162,9 @@ def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terra
     travel = pos[-1] - pos[0]
     fallback = jnp.arctan2(travel[1], travel[0])
     yaw = robust_heading(vel, config.min_speed, fallback)
-    # Constants (pose's per-vehicle geometry cache) are built eagerly even under jit: a cache
-    # filled inside a trace would hold that trace's tracers and break the next trace.
-    with jax.ensure_compile_time_eval():
-        poses = pose_model.predict_poses(
-            terrain, vehicle, pos[:, 0], pos[:, 1], yaw, model=config.pose_model,
-            iterations=config.pose_iterations if iterations is None else iterations, warm=warm)
+    poses = pose_model.predict_poses(
+        terrain, vehicle, pos[:, 0], pos[:, 1], yaw, model=config.pose_model,
+        iterations=config.pose_iterations if iterations is None else iterations, warm=warm)
     z, roll, pitch = (jnp.asarray(v, xi.dtype) for v in (poses.z, poses.roll, poses.pitch))
     com = com_world(z, roll, pitch, yaw, pos[:, 0], pos[:, 1], vehicle)
     accel = jnp.concatenate([acc, jnp.zeros_like(acc[:, :1])], axis=-1)
