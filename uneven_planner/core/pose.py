@@ -53,6 +53,7 @@ from typing import Any, Optional, Union
 import jax
 from jax.custom_derivatives import SymbolicZero
 import jax.numpy as jnp
+import numpy as np
 
 from uneven_planner.core.terrain import FourierTerrain, height_and_gradient, PATCH_RADIUS
 from uneven_planner.core.vehicle import Vehicle
@@ -61,6 +62,7 @@ MODELS = ('paper', 'reduced', 'wheel', 'wheel3')
 # The best match to the PyBullet Husky in validate-pose (one-sided three-wheel contact).
 DEFAULT_MODEL = 'wheel3'
 DEFAULT_ITERATIONS = {'paper': 6, 'reduced': 5, 'wheel': 5, 'wheel3': 5}
+WHEEL_REFINEMENTS = 1  # contact-point refinements of the 'wheel' models (see _wheel_contact)
 STANCE_ITERATIONS = 3  # Newton iterations per three-wheel stance, from the four-wheel solution
 GRID_RESOLUTION = 0.05  # metres
 GRID_HALF_SIZE = PATCH_RADIUS + 0.5  # metres: the 7 m patch plus the wheels' reach
@@ -143,8 +145,28 @@ def terrain_grid(terrain: FourierTerrain, resolution: float = GRID_RESOLUTION,
     return TerrainGrid(table=table, origin=terrain.center - half_size, resolution=h)
 
 
-def _grid_eval(table, origin, resolution, x, y, second):
-    """Bicubic Hermite height, gradient and (if ``second``) Hessian at world (x, y).
+def _partials(order):
+    """(i, j) of the partial derivatives d^(i+j) f / dx^i dy^j up to total ``order``."""
+    return tuple((i, n - i) for n in range(order + 1) for i in range(n, -1, -1))
+
+
+def _hermite(k, r, lo, hi, lo_slope, hi_slope):
+    """k-th derivative in r of the cubic Hermite interpolant on [0, 1] (k <= 3)."""
+    if k == 0:
+        r2 = r * r
+        return (lo + r2 * (3.0 - 2.0 * r) * (hi - lo) + r * (1.0 - r) ** 2 * lo_slope
+                + r2 * (r - 1.0) * hi_slope)
+    if k == 1:
+        return (6.0 * r * (1.0 - r) * (hi - lo) + (1.0 - r) * (1.0 - 3.0 * r) * lo_slope
+                + r * (3.0 * r - 2.0) * hi_slope)
+    if k == 2:
+        return ((6.0 - 12.0 * r) * (hi - lo) + (6.0 * r - 4.0) * lo_slope
+                + (6.0 * r - 2.0) * hi_slope)
+    return 12.0 * (lo - hi) + 6.0 * (lo_slope + hi_slope)
+
+
+def _grid_eval(table, origin, resolution, x, y, order):
+    """Partial derivatives (``_partials(order)``) of the bicubic Hermite model at world (x, y).
 
     Outside the grid the border cells' polynomials are continued (the model is only trusted
     inside the patch anyway).
@@ -162,38 +184,21 @@ def _grid_eval(table, origin, resolution, x, y, second):
                                           collapsed_slice_dims=(), start_index_map=(0, 1))
     w = jax.lax.gather(table.reshape(nx, ny * 4), jnp.stack(start, axis=-1), dims, (2, 8),
                        mode=jax.lax.GatherScatterMode.PROMISE_IN_BOUNDS)
+    along_t = {}  # (x node, t order) -> (height, h * slope) interpolated along t
 
-    def basis(r):
-        """Hermite value basis p1 (p0 = 1 - p1), slope basis d0, d1, their derivatives."""
-        r2 = r * r
-        return {'p1': r2 * (3.0 - 2.0 * r), 'd0': r * (1.0 - r) ** 2, 'd1': r2 * (r - 1.0),
-                'e1': 6.0 * r * (1.0 - r), 'f0': (1.0 - r) * (1.0 - 3.0 * r),
-                'f1': r * (3.0 * r - 2.0), 'g1': 6.0 - 12.0 * r, 'h0': 6.0 * r - 4.0,
-                'h1': 6.0 * r - 2.0}
+    def interpolated(a, j):
+        if (a, j) not in along_t:
+            along_t[a, j] = tuple(_hermite(j, t, w[..., a, k], w[..., a, 4 + k], w[..., a, k + 2],
+                                           w[..., a, 6 + k]) for k in (0, 1))
+        return along_t[a, j]
 
-    bs, bt = basis(s), basis(t)
-
-    def along_t(a, k, kt):
-        """Field k (its t slope field kt) interpolated along t at x node a, and t derivatives."""
-        lo_k, hi_k, lo_t, hi_t = w[..., a, k], w[..., a, 4 + k], w[..., a, kt], w[..., a, 4 + kt]
-        out = [lo_k + bt['p1'] * (hi_k - lo_k) + bt['d0'] * lo_t + bt['d1'] * hi_t,
-               bt['e1'] * (hi_k - lo_k) + bt['f0'] * lo_t + bt['f1'] * hi_t]
-        if second:
-            out.append(bt['g1'] * (hi_k - lo_k) + bt['h0'] * lo_t + bt['h1'] * hi_t)
-        return out
-
-    z0, x0, z1, x1 = along_t(0, 0, 2), along_t(0, 1, 3), along_t(1, 0, 2), along_t(1, 1, 3)
-
-    def along_s(order, j):
-        """Combine the t-interpolants (t-derivative order j) with the s basis of ``order``."""
-        p, d0, d1 = {0: ('p1', 'd0', 'd1'), 1: ('e1', 'f0', 'f1'), 2: ('g1', 'h0', 'h1')}[order]
-        value = bs[p] * (z1[j] - z0[j]) + bs[d0] * x0[j] + bs[d1] * x1[j]
-        return value + z0[j] if order == 0 else value
-
-    h = resolution
-    out = [along_s(0, 0), along_s(1, 0) / h, along_s(0, 1) / h]
-    if second:
-        out += [along_s(2, 0) / (h * h), along_s(1, 1) / (h * h), along_s(0, 2) / (h * h)]
+    out = []
+    for i, j in _partials(order):
+        if i > 3 or j > 3:
+            out.append(jnp.zeros_like(s))
+            continue
+        (z0, x0), (z1, x1) = interpolated(0, j), interpolated(1, j)
+        out.append(_hermite(i, s, z0, z1, x0, x1) / resolution ** (i + j))
     return tuple(out)
 
 
@@ -202,39 +207,45 @@ def _is_zero(t) -> bool:
     return isinstance(t, SymbolicZero)
 
 
-@jax.custom_jvp
-def _grid_lookup(table, origin, resolution, x, y):
-    """Height and gradient from the grid; its JVP uses the analytic Hessian (one gather)."""
-    return _grid_eval(table, origin, resolution, x, y, False)
+@functools.partial(jax.custom_jvp, nondiff_argnums=(5,))
+def _lookup(table, origin, resolution, x, y, order):
+    """The grid model's partial derivatives up to ``order``.
+
+    Its JVP is the next order's partials times (dx, dy), so derivatives of any order are
+    plain products of one gather's polynomials, never autodiff through them.
+    """
+    return _grid_eval(table, origin, resolution, x, y, order)
 
 
-def _grid_lookup_jvp(primals, tangents):
-    """(dz, dfx, dfy) = gradient / Hessian times (dx, dy), plus the table's linear part.
+def _lookup_jvp(order, primals, tangents):
+    """d(partial_ij) = partial_(i+1)j dx + partial_i(j+1) dy, plus the table's linear part.
 
     The grid resolution is a build constant and is not differentiated.
     """
     table, origin, resolution, x, y = primals
     dtable, dorigin, _, dx, dy = tangents
-    z, fx, fy, fxx, fxy, fyy = _grid_eval(table, origin, resolution, x, y, True)
-    dx = jnp.zeros_like(x) if _is_zero(dx) else dx
-    dy = jnp.zeros_like(y) if _is_zero(dy) else dy
+    lower, higher = _partials(order), _partials(order + 1)
+    values = _lookup(table, origin, resolution, x, y, order + 1)
+    index = {ij: k for k, ij in enumerate(higher)}
+    dx = jnp.zeros_like(values[0]) if _is_zero(dx) else dx
+    dy = jnp.zeros_like(values[0]) if _is_zero(dy) else dy
     if not _is_zero(dorigin):
         dx, dy = dx - dorigin[0], dy - dorigin[1]
-    tangent = [fx * dx + fy * dy, fxx * dx + fxy * dy, fxy * dx + fyy * dy]
+    tangent = [values[index[i + 1, j]] * dx + values[index[i, j + 1]] * dy for i, j in lower]
     if not _is_zero(dtable):
-        linear = _grid_eval(dtable, origin, resolution, x, y, False)
+        linear = _lookup(dtable, origin, resolution, x, y, order)
         tangent = [a + b for a, b in zip(tangent, linear)]
-    return (z, fx, fy), tuple(tangent)
+    return values[:len(lower)], tuple(tangent)
 
 
-_grid_lookup.defjvp(_grid_lookup_jvp, symbolic_zeros=True)
+_lookup.defjvp(_lookup_jvp, symbolic_zeros=True)
 
 
 def surface(terrain: Terrain, x: jax.Array,
             y: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Height and gradient (z, dz/dx, dz/dy) of either terrain representation."""
     if isinstance(terrain, TerrainGrid):
-        return _grid_lookup(terrain.table, terrain.origin, terrain.resolution, x, y)
+        return _lookup(terrain.table, terrain.origin, terrain.resolution, x, y, 1)
     return height_and_gradient(terrain, x, y)
 
 
@@ -251,11 +262,16 @@ class _Geometry:
 
 @functools.lru_cache(maxsize=32)
 def _geometry(vehicle: Vehicle, dtype: Any) -> _Geometry:
-    """Vehicle geometry in ``dtype``, cached per vehicle."""
-    return _Geometry(contact=jnp.asarray(vehicle.contact_offsets().T, dtype),
-                     wheel=jnp.asarray(vehicle.wheel_centers().T, dtype),
-                     radius=jnp.asarray(vehicle.wheel_radius, dtype),
-                     com=jnp.asarray(vehicle.com, dtype))
+    """Vehicle geometry in ``dtype``, cached per vehicle.
+
+    NumPy arrays, so that a cache entry made while tracing holds no tracer and the call is
+    safe inside any outer jit.
+    """
+    dtype = np.dtype(dtype)
+    return _Geometry(contact=np.asarray(vehicle.contact_offsets().T, dtype),
+                     wheel=np.asarray(vehicle.wheel_centers().T, dtype),
+                     radius=np.asarray(vehicle.wheel_radius, dtype),
+                     com=np.asarray(vehicle.com, dtype))
 
 
 def _barrier(values):
@@ -346,15 +362,15 @@ def _reduced_gaps(u, theta):
     return c[2] - surface(terrain, c[0], c[1])[0]
 
 
-def _wheel_contact(u, theta, refinements=1):
+def _wheel_contact(u, theta, refinements=WHEEL_REFINEMENTS):
     """Signed distance of each wheel disc to the terrain, and the disc's contact point.
 
-    For a disc with centre c, radius r and axle a touching a surface with normal n, the contact
-    is c - r m / |m| with m = n - (n.a) a (the normal projected onto the wheel plane). The
-    normal is taken at the body contact point c - r R e_z, then ``refinements`` times at the
-    contact point found; the gap is the disc's signed distance to the tangent plane there. That
-    distance is stationary in the tangent point, so its error is second order in the remaining
-    contact-point error (see the tests for its size).
+    A disc with centre c, radius r and axle a touches a plane with unit normal n at
+    c - r m / |m|, m = n - (n.a) a (the normal projected onto the wheel plane), and its signed
+    distance to the plane is n.(c - Q) - r |m| for a point Q of the plane. The normal is taken
+    at the body contact point c - r R e_z, then ``refinements`` times at the contact point
+    found, and the gap is measured to the tangent plane there. That distance is stationary in
+    the tangent point, so its error is second order in the remaining contact-point error.
     """
     terrain, geometry = theta[:2]
     c, trig = _world(u, theta, geometry.wheel)
@@ -362,19 +378,18 @@ def _wheel_contact(u, theta, refinements=1):
     axle = _rotate(trig, (zero, one, zero))
     up = _rotate(trig, (zero, zero, one))
     radius = geometry.radius
-    q = tuple(c[k] - radius * up[k] for k in range(3))
+    qx, qy = c[0] - radius * up[0], c[1] - radius * up[1]
     for step in range(refinements + 1):
-        zq, dzdx, dzdy = surface(terrain, q[0], q[1])
-        normal = (-dzdx, -dzdy, jnp.ones_like(dzdx))  # unnormalised
+        zq, dzdx, dzdy = surface(terrain, qx, qy)
+        scale = jax.lax.rsqrt(1.0 + dzdx * dzdx + dzdy * dzdy)
+        normal = (-dzdx * scale, -dzdy * scale, scale)
         along = _vdot(normal, axle)
-        in_plane = tuple(normal[k] - along * axle[k] for k in range(3))
-        length = jnp.sqrt(_vdot(in_plane, in_plane))
-        contact = tuple(c[k] - radius * in_plane[k] / length for k in range(3))
+        side = jnp.sqrt(1.0 - along * along)
+        direction = tuple((normal[k] - along * axle[k]) / side for k in range(3))
         if step < refinements:
-            q = contact
-    to_centre = (c[0] - q[0], c[1] - q[1], c[2] - zq)
-    gap = (_vdot(normal, to_centre) - radius * length) / jnp.sqrt(_vdot(normal, normal))
-    return gap, contact
+            qx, qy = c[0] - radius * direction[0], c[1] - radius * direction[1]
+    gap = _vdot(normal, (c[0] - qx, c[1] - qy, c[2] - zq)) - radius * side
+    return gap, tuple(c[k] - radius * direction[k] for k in range(3))
 
 
 def _wheel_gaps(u, theta):
@@ -404,14 +419,20 @@ def _residual_vector(model, u, theta, mask):
 def _optimality(model, u, theta, mask):
     """grad_u 1/2 ||g||^2 = J^T g, the condition the implicit gradients differentiate.
 
-    For the 3-unknown models J comes from forward mode (three scalar JVPs): differentiating
-    that again (forward over forward) compiles several times faster than over a VJP.
+    J comes from forward mode with the three tangents batched: differentiating that again
+    (forward over forward) gives a graph that XLA compiles several times faster than one
+    over a VJP or over three separate JVPs.
     """
     if model == 'paper':
         g, pullback = jax.vjp(lambda v: _paper_residuals(v, theta), u)
         return pullback(g)[0]
-    g, jac = _columns(lambda v: _GAPS[model](v, theta) * mask, (u[0], u[1], u[2]))
-    return jnp.stack([jnp.sum(c * g) for c in jac])
+
+    def gaps(v):
+        return _GAPS[model]((v[0], v[1], v[2]), theta) * mask
+
+    g, jvp = jax.linearize(gaps, u)
+    jac = jax.vmap(jvp, out_axes=1)(jnp.eye(3, dtype=u.dtype))
+    return jnp.sum(jac * g[:, None], axis=0)
 
 
 def _columns(fun, u):
