@@ -82,8 +82,8 @@ class PlannerConfig:
     """
 
     method: str = 'gd'
-    iterations: int = 25
-    learning_rate: float = 0.3
+    iterations: int = 20
+    learning_rate: float = 0.4
     momentum: float = 0.9
     batch: int = 100
     elite_fraction: float = 0.1

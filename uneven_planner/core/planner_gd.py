@@ -64,8 +64,8 @@ class GDSettings:
         starts: candidates that descend side by side (the best-ranked ones).
     """
 
-    iterations: int = 25
-    learning_rate: float = 0.3
+    iterations: int = 20
+    learning_rate: float = 0.4
     momentum: float = 0.9
     final_lr_fraction: float = 0.05
     rtol: float = 1e-3
@@ -168,6 +168,10 @@ class GradientPlanner:
         self.cost = cost
         self.settings = settings
         self.projector = Projector(basis) if projector is None else projector
+        # One OSQP instance per descending start, so each warm-starts from its own last
+        # projection (alternating one instance between starts tripled OSQP's time).
+        self._projectors = [self.projector] + [Projector(basis)
+                                               for _ in range(settings.starts - 1)]
         schedule = optax.cosine_decay_schedule(
             settings.learning_rate, settings.iterations, alpha=settings.final_lr_fraction)
         self._optimizer = optax.adam(schedule, b1=settings.momentum)
@@ -241,8 +245,9 @@ class GradientPlanner:
             if np.all(broken):
                 break
             # A start whose cost or step is not finite stops where it is.
-            new = np.stack([x if bad else self.projector.project(xb, b_eq, lower, upper)
-                            for x, xb, bad in zip(xi, xi_bar, broken)])
+            new = np.stack([x if bad else projector.project(xb, b_eq, lower, upper)
+                            for x, xb, bad, projector in zip(xi, xi_bar, broken,
+                                                             self._projectors)])
             step = np.max(np.abs(new - xi), axis=1)
             change = np.abs(value - previous) / np.maximum(np.abs(value), 1e-12)
             calm = np.where((change < s.rtol) & (step < s.xtol), calm + 1, 0)
