@@ -46,13 +46,18 @@ GOALS = ((-8.0, -6.0), (8.0, 6.0))  # the soak drives between these, on a 30 m t
 GOAL_SWAP_M = 1.5
 
 
-def node_command(overrides: Sequence[str] = ()) -> list[str]:
-    """Return the planner_node command line with the package's planner.yaml and overrides."""
+def node_command(overrides: Sequence[str] = (), name: str = 'planner_node',
+                 params_file: str = 'planner.yaml') -> list[str]:
+    """Return a node's command line with the package's ``params_file`` and ``-p`` overrides.
+
+    The console script ``name`` next to the interpreter, else ``python -m
+    uneven_planner.ros.<name>``.
+    """
     from importlib.resources import files
-    script = Path(sys.executable).with_name('planner_node')
+    script = Path(sys.executable).with_name(name)
     launcher = [str(script)] if script.is_file() else [
-        sys.executable, '-m', 'uneven_planner.ros.planner_node']
-    params = str(files('uneven_planner').joinpath('config', 'planner.yaml'))
+        sys.executable, '-m', f'uneven_planner.ros.{name}']
+    params = str(files('uneven_planner').joinpath('config', params_file))
     cmd = launcher + ['--ros-args', '--params-file', params]
     for override in overrides:
         cmd += ['-p', override]
@@ -60,12 +65,14 @@ def node_command(overrides: Sequence[str] = ()) -> list[str]:
 
 
 class PlannerProcess:
-    """planner_node as a child in its own process group, its output in a log file."""
+    """A node (planner_node by default) as a child in its own process group, logging to a file."""
 
-    def __init__(self, domain_id: int, log: IO[bytes], overrides: Sequence[str] = ()) -> None:
+    def __init__(self, domain_id: int, log: IO[bytes], overrides: Sequence[str] = (),
+                 name: str = 'planner_node', params_file: str = 'planner.yaml') -> None:
         """Start the node on ``domain_id``, writing stdout and stderr to ``log``."""
         env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), PYTHONUNBUFFERED='1')
-        self.proc = subprocess.Popen(node_command(overrides), env=env, stdout=log,
+        self.proc = subprocess.Popen(node_command(overrides, name, params_file), env=env,
+                                     stdout=log,
                                      stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
                                      start_new_session=True)
 
