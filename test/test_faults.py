@@ -111,11 +111,10 @@ def test_kill_and_restart_planner_then_sim(tmp_path):
         w.cmds.clear()
         assert w.spin(5.0, until=lambda: len(w.cmds) >= 10)
         speeds = sorted({round(c.linear.x, 3) for c in w.cmds[-10:]})
-        if not stale:
-            # Known planner_node fault: under use_sim_time the dead sim's /clock freezes the
-            # node's time, so odometry never ages and the last command repeats at 25 Hz.
-            pytest.xfail(f'sim killed: planner status stayed {w.diag.get("status")!r}, '
-                         f'cmd_vel linear.x {speeds} (expected stale_odom and zero)')
+        # Under use_sim_time the dead sim's /clock freezes the node's time: the steady-clock
+        # odometry watchdog must still stop the robot.
+        assert stale, (f'sim killed: planner status stayed {w.diag.get("status")!r}, '
+                       f'cmd_vel linear.x {speeds} (expected stale_odom and zero)')
         assert speeds == [0.0] and all(c.angular.z == 0.0 for c in w.cmds[-10:])
 
         track_len = len(m.track)

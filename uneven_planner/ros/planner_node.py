@@ -361,6 +361,7 @@ class PlannerNode(Node):
                         'odom_dropped': 0, 'goals_dropped': 0}
         self._logged: dict[str, float] = {}
         self._status = Status('starting', 'compiling the planner')
+        self._odom_wall = -math.inf  # steady-clock time of the last valid odometry
         self._cmd_rate = RateMeter(window=5.0)
         self._next_diag = 0.0
         self._last_plan_report: Optional[CycleReport] = None  # the last cycle that planned
@@ -444,6 +445,7 @@ class PlannerNode(Node):
             self._warn('odom_malformed', f'dropped malformed odometry: {error}')
             return
         self.rh.on_odom(state, state.stamp)
+        self._odom_wall = time.monotonic()
 
     def _on_goal(self, msg: PoseStamped) -> None:
         """Take a goal in the odom frame (or base frame, or any frame tf2 knows)."""
@@ -508,6 +510,13 @@ class PlannerNode(Node):
             return  # nothing before 'planner ready': a supervisor takes cmd_vel as the signal
         now = self._now()
         v, omega, status = self.rh.command(now)
+        silent = time.monotonic() - self._odom_wall
+        if silent > self._p['odom_timeout_s'] and status.reason not in ('no_odom', 'stale_odom'):
+            # With use_sim_time a dead simulator also stops /clock, so ROS time freezes and
+            # odometry never looks stale by its stamps: the steady clock is the watchdog.
+            v, omega = 0.0, 0.0
+            status = Status('stale_odom', f'no odometry received for {silent:.1f} s '
+                                          f'(steady clock)')
         if self._p['twist_stamped']:
             stamp = sec_to_stamp(max(now, 0.0))
             self._cmd_pub.publish(make_twist_stamped(v, omega, self._p['base_frame_id'],
