@@ -163,6 +163,17 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
     print(summary)
 
 
+def _cmd_soak(args: argparse.Namespace) -> None:
+    from uneven_planner.soak import run_soak
+    if not (args.duration > 0 and args.points > 0 and args.rate > 0):
+        raise UserError('--duration, --points and --rate must be positive')
+    report = run_soak(args.duration, args.points, args.rate, log_path=args.log)
+    if args.out:
+        write_json(args.out, report)
+    if not report.get('alive'):
+        raise UserError(f'planner_node died during the soak (log: {report.get("log")})')
+
+
 def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out: str,
              plot: str | None, bag: str | None) -> dict:
     from uneven_planner.ros.sim_run import run_sim, SimRun
@@ -261,13 +272,23 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser('experiment', help="the paper's experiments: pose (Q1), stability (Q2), "
-                                          'cem (Q3); JSON and PNG figures')
-    p.add_argument('name', choices=('pose', 'stability', 'cem'))
+                                          'cem (Q3), and closed-loop runs; JSON and PNGs')
+    p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop'))
     p.add_argument('--out', default='results/experiments', metavar='DIR')
     p.add_argument('--samples', type=int, default=50, help='pose: settled poses per terrain')
-    p.add_argument('--pairs', type=int, default=4, help='stability/cem: pairs per terrain')
+    p.add_argument('--pairs', type=int, default=4,
+                   help='stability/cem: pairs per terrain; closed-loop: terrains (use 6)')
     p.add_argument('--seed', type=int, default=0)
     p.set_defaults(func=_cmd_experiment)
+
+    p = sub.add_parser('soak', help='load planner_node with full-size clouds: memory growth, '
+                                    'replan latency, cmd_vel rate')
+    p.add_argument('--duration', type=float, default=60.0, help='soak seconds (60)')
+    p.add_argument('--points', type=int, default=100_000, help='points per cloud')
+    p.add_argument('--rate', type=float, default=10.0, help='clouds per second (10)')
+    p.add_argument('--log', default=None, help="the node's log file (default: temp)")
+    p.add_argument('--out', default=None, metavar='SOAK.json')
+    p.set_defaults(func=_cmd_soak)
 
     p = sub.add_parser('sim', help='closed loop: sim and planner nodes over ROS 2 topics')
     p.add_argument('--terrain', required=True, metavar='FILE.npz')

@@ -17,7 +17,6 @@ SIGINT, a bounded wait, then SIGKILL of its process group.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -395,24 +394,9 @@ def run_soak(duration_s: float = 60.0, points: int = 100_000, rate_hz: float = 1
 
 
 def main(argv: Optional[list[str]] = None) -> int:
-    """Parse ``--duration --points --rate --log --out``, run the soak; 0 if the node lived."""
-    parser = argparse.ArgumentParser(prog='uneven-planner soak', description=(
-        'Soak planner_node with full-size clouds and report memory growth, replan latency '
-        'and cmd_vel rate.'))
-    parser.add_argument('--duration', type=float, default=60.0, help='soak seconds (60)')
-    parser.add_argument('--points', type=int, default=100_000, help='points per cloud')
-    parser.add_argument('--rate', type=float, default=10.0, help='clouds per second (10)')
-    parser.add_argument('--log', default=None, help="the node's log file (default: temp)")
-    parser.add_argument('--out', default=None, help='also write the report as JSON here')
-    args = parser.parse_args(argv)
-    try:
-        report = run_soak(args.duration, args.points, args.rate, log_path=args.log)
-    except ValueError as error:
-        print(f'soak: error: {error}', file=sys.stderr)
-        return 2
-    if args.out:
-        Path(args.out).write_text(json.dumps(report, indent=2) + '\n')
-    return 0 if report.get('alive') else 1
+    """``python -m uneven_planner.soak [options]`` is ``uneven-planner soak [options]``."""
+    from uneven_planner.cli import main as cli_main
+    return cli_main(['soak'] + list(sys.argv[1:] if argv is None else argv))
 
 
 if __name__ == '__main__':

@@ -24,7 +24,7 @@ def _save(out_dir: str, name: str, payload: dict) -> str:
 
 def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: int = 4,
                    seed: int = 0) -> str:
-    """Run experiment ``name`` ('pose', 'stability', 'cem'); returns a printable summary."""
+    """Run experiment ``name`` (pose, stability, cem, closed-loop); returns a printable summary."""
     if samples < 1 or pairs < 1:
         raise UserError('--samples and --pairs must be at least 1')
     try:
@@ -33,6 +33,11 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: int = 4,
         raise UserError(f'cannot create {out_dir}: {exc.strerror}') from None
     if name == 'pose':
         return _pose(out_dir, samples, seed)
+    if name == 'closed-loop':
+        from uneven_planner.experiments.closed_loop import run_campaign
+        outcome = run_campaign(out_dir, terrains=pairs)
+        _save(out_dir, 'closed_loop.json', outcome)
+        return outcome['table']
     return _planning(name, out_dir, pairs, seed)
 
 
