@@ -81,8 +81,8 @@ planner_node:
     # --- trajectory optimiser (uneven_planner.core.planner.PlannerConfig; these mirror its
     # defaults, which test_planner_node checks) --------------------------------------------
     method: gd                      # gd (projected gradient descent, the paper's) | cem
-    iterations: 25                  # gd: most outer iterations
-    learning_rate: 0.3              # gd: initial Adam step, m of control-point motion
+    iterations: 20                  # gd: most outer iterations
+    learning_rate: 0.4              # gd: initial Adam step, m of control-point motion
     momentum: 0.9                   # gd: Adam b1
     batch: 100                      # cem: samples per iteration (paper: 100 and 20)
     elite_fraction: 0.1             # cem: elite share
@@ -98,6 +98,7 @@ planner_node:
     pose_model: reduced             # paper | reduced | wheel | wheel3
     warm_iterations: 2              # gd: Gauss-Newton iterations from the previous poses
     detours: [-3.0, -1.5, 1.5, 3.0] # gd: lateral offsets (m) of the candidate starts
+    starts: 2                       # gd: candidates that descend side by side
     num_steps: 100                  # trajectory samples K (paper: 100)
     dt: 0.2                         # s between samples (paper: 0.2): a 19.8 s horizon
     order: 10                       # polynomial degree per axis (paper: 10)

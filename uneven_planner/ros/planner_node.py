@@ -244,6 +244,7 @@ PLANNER_DESCRIPTIONS = {
     'pose_model': 'pose predictor: paper | reduced | wheel | wheel3',
     'warm_iterations': ('gd: Gauss-Newton iterations from the previous poses', 1, 100),
     'detours': 'gd: lateral offsets (m) of the candidate starts besides the straight path',
+    'starts': ('gd: candidate starts that descend side by side', 1, 64),
     'num_steps': ('trajectory samples K (paper: 100)', 11, 10000),
     'dt': ('seconds between samples (paper: 0.2)', 0.001, 10.0),
     'order': ('polynomial degree per axis (paper: 10)', 5, 30),
