@@ -6,8 +6,9 @@ import pytest
 
 from uneven_planner.core.terrain_file import TerrainGrid
 from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.transforms import matrix_to_rpy, rotation_matrix
 from uneven_planner.sim.terrains import make_terrain
-from uneven_planner.sim.world import euler_from_matrix, HuskyWorld, rotation_matrix
+from uneven_planner.sim.world import HuskyWorld
 
 TILT = np.radians(10.0)
 
@@ -22,7 +23,7 @@ def test_rotation_convention_round_trip():
     rng = np.random.default_rng(0)
     for roll, pitch, yaw in rng.uniform([-1, -1.4, -3], [1, 1.4, 3], size=(20, 3)):
         rot = rotation_matrix(roll, pitch, yaw)
-        np.testing.assert_allclose(euler_from_matrix(rot), (roll, pitch, yaw), atol=1e-12)
+        np.testing.assert_allclose(matrix_to_rpy(rot), (roll, pitch, yaw), atol=1e-12)
         # Matches PyBullet's quaternion of the same Euler angles.
         quat = pybullet.getQuaternionFromEuler([roll, pitch, yaw])
         theirs = np.reshape(pybullet.getMatrixFromQuaternion(quat), (3, 3))

@@ -20,7 +20,6 @@ set ``points_in_odom_frame`` to receive the points already in the odom frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 import signal
 import sys
@@ -32,7 +31,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -44,41 +42,20 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import PointCloud2
 
 from uneven_planner.core.terrain_file import load_terrain, TerrainFileError
+from uneven_planner.nav.transforms import rotation_matrix
 from uneven_planner.ros.conversions import make_odometry, sec_to_stamp, twist_stamped_to_vw
 from uneven_planner.ros.conversions import twist_to_vw, xyz_to_cloud
+from uneven_planner.ros.params import ParamSpec
 from uneven_planner.sim.drive import SkidSteerDriver
 from uneven_planner.sim.lidar import DEFAULT_MOUNT, Lidar
 from uneven_planner.sim.terrains import default_terrain_path
-from uneven_planner.sim.world import HuskyWorld, rotation_matrix
+from uneven_planner.sim.world import HuskyWorld
 
 NODE_NAME = 'husky_sim_node'
 MAX_CHUNK_S = 0.05  # most sim seconds one timer tick advances
 MAX_LAG_S = 0.1  # a larger backlog behind the requested real-time factor is dropped
 STATUS_PERIOD_S = 0.5  # wall seconds between sim/status messages (plus one on every change)
 RTF_WINDOW_S = 1.0  # wall seconds over which the achieved real-time factor is measured
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One declared parameter: default, description and (for numbers) the allowed range."""
-
-    name: str
-    default: Any
-    description: str
-    low: Optional[float] = None
-    high: Optional[float] = None
-
-    def descriptor(self) -> ParameterDescriptor:
-        """Return the read-only ParameterDescriptor, with a range where one is given."""
-        descriptor = ParameterDescriptor(name=self.name, description=self.description,
-                                         read_only=True)
-        if self.low is not None and isinstance(self.default, int):
-            descriptor.integer_range = [IntegerRange(
-                from_value=int(self.low), to_value=int(self.high), step=1)]
-        elif self.low is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(self.low), to_value=float(self.high), step=0.0)]
-        return descriptor
 
 
 PARAMETERS = (

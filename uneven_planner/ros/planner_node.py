@@ -24,7 +24,7 @@ the ``lidar_xyz`` / ``lidar_rpy`` extrinsics (for ``lidar_frame_id``; identity f
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, MISSING
+from dataclasses import fields, MISSING
 import math
 from pathlib import Path
 import signal
@@ -39,7 +39,6 @@ from geometry_msgs.msg import Point, PoseStamped, Twist, TwistStamped
 import jax
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
@@ -63,6 +62,7 @@ from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
 from uneven_planner.ros.conversions import cloud_to_xyz, make_twist, make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
+from uneven_planner.ros.params import ParamSpec
 from visualization_msgs.msg import Marker, MarkerArray
 
 try:  # a full ROS 2 install has tf2; the PyPI wheels do not
@@ -76,30 +76,6 @@ PLANNING_POLL_S = 0.05  # wall seconds between checks whether a planning cycle i
 DEFAULT_CACHE_DIR = Path('~/.cache/uneven_planner/jax')
 _OK_REASONS = ('ok', 'reached', 'no_goal')
 _ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error')
-
-
-@dataclass(frozen=True)
-class ParamSpec:
-    """One declared parameter: default, description and (for numbers) the allowed range."""
-
-    name: str
-    default: Any
-    description: str
-    low: Optional[float] = None
-    high: Optional[float] = None
-
-    def descriptor(self) -> ParameterDescriptor:
-        """Return the read-only ParameterDescriptor, with a range where one is given."""
-        descriptor = ParameterDescriptor(name=self.name, description=self.description,
-                                         read_only=True)
-        if self.low is not None and isinstance(self.default, int) \
-                and not isinstance(self.default, bool):
-            descriptor.integer_range = [IntegerRange(
-                from_value=int(self.low), to_value=int(self.high), step=1)]
-        elif self.low is not None:
-            descriptor.floating_point_range = [FloatingPointRange(
-                from_value=float(self.low), to_value=float(self.high), step=0.0)]
-        return descriptor
 
 
 NODE_PARAMETERS = (

@@ -1,7 +1,8 @@
 """``uneven-planner sim``: the sim and the planner as separate processes, one goal, a report.
 
 Both nodes are started as child processes (their console scripts ``husky_sim_node`` and
-``planner_node --ros-args ...``, else ``python -m uneven_planner.ros.<node>``) on a private ROS_DOMAIN_ID, so they talk over real ROS 2 topics exactly as on a robot;
+``planner_node --ros-args ...``, else ``python -m uneven_planner.ros.<node>``) on a private
+ROS_DOMAIN_ID, so they talk over real ROS 2 topics exactly as on a robot;
 this process only watches the topics (and records them with ``--bag``), sends the goal on
 ``goal_pose`` once the planner drives ``cmd_vel`` (it does so only after its JAX functions
 are compiled), and ends the run on reached, tipped or timeout. Every child is stopped for sure:

@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from uneven_planner.sim.world import HuskyWorld, rotation_matrix
+from uneven_planner.nav.transforms import rotation_matrix
+from uneven_planner.sim.world import HuskyWorld
 
 
 class SkidSteerDriver:

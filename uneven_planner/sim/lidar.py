@@ -12,7 +12,8 @@ from typing import Sequence
 import numpy as np
 import pybullet
 
-from uneven_planner.sim.world import HuskyWorld, rotation_matrix
+from uneven_planner.nav.transforms import rotation_matrix
+from uneven_planner.sim.world import HuskyWorld
 
 MAX_RAYS_PER_BATCH = 16384  # PyBullet's limit for one rayTestBatch call
 # Mounting in base_link: centred on the top plate (0.245 m above base_link) on a 0.25 m mast.

@@ -20,6 +20,7 @@ import pybullet
 import pybullet_data
 
 from uneven_planner.core.terrain_file import TerrainGrid
+from uneven_planner.nav.transforms import matrix_to_rpy, quat_to_matrix, rpy_to_quat
 
 HUSKY_URDF = os.path.join('husky', 'husky.urdf')
 # The paper's wheel order: 1 front-left, 2 rear-left, 3 rear-right, 4 front-right.
@@ -28,44 +29,6 @@ GRAVITY = 9.81
 # Links the URDF gives no <inertial>: Bullet would make each 1 kg with a 1 kg m^2 inertia.
 _MASSLESS_MASS = 1e-3
 _MASSLESS_INERTIA = 1e-6
-
-
-def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
-    """R = Rz(yaw) Ry(pitch) Rx(roll): body-to-world rotation of the repository's convention."""
-    cr, sr = np.cos(roll), np.sin(roll)
-    cp, sp = np.cos(pitch), np.sin(pitch)
-    cy, sy = np.cos(yaw), np.sin(yaw)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
-def euler_from_matrix(rot: np.ndarray) -> tuple[float, float, float]:
-    """(roll, pitch, yaw) with R = Rz(yaw) Ry(pitch) Rx(roll); pitch in [-pi/2, pi/2]."""
-    pitch = float(np.arcsin(np.clip(-rot[2, 0], -1.0, 1.0)))
-    roll = float(np.arctan2(rot[2, 1], rot[2, 2]))
-    yaw = float(np.arctan2(rot[1, 0], rot[0, 0]))
-    return roll, pitch, yaw
-
-
-def _matrix_from_quaternion(quat) -> np.ndarray:
-    x, y, z, w = quat
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
-    ])
-
-
-def _quaternion_from_matrix(rot: np.ndarray) -> tuple[float, float, float, float]:
-    roll, pitch, yaw = euler_from_matrix(rot)
-    cr, sr = np.cos(roll / 2), np.sin(roll / 2)
-    cp, sp = np.cos(pitch / 2), np.sin(pitch / 2)
-    cy, sy = np.cos(yaw / 2), np.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
 
 
 @dataclass(frozen=True)
@@ -246,13 +209,13 @@ class HuskyWorld:
     def _footprint(self) -> tuple[np.ndarray, np.ndarray]:
         pos, quat = pybullet.getBasePositionAndOrientation(self.husky_id,
                                                            physicsClientId=self.client)
-        return np.asarray(pos), _matrix_from_quaternion(quat)
+        return np.asarray(pos), quat_to_matrix(quat)
 
     def base_link_pose(self) -> tuple[float, float, float, float, float, float]:
         """(x, y, z, roll, pitch, yaw) of base_link in the world."""
         pos, rot = self._footprint()
         origin = pos + rot[:, 2] * self.base_link_height
-        roll, pitch, yaw = euler_from_matrix(rot)
+        roll, pitch, yaw = matrix_to_rpy(rot)
         return (float(origin[0]), float(origin[1]), float(origin[2]), roll, pitch, yaw)
 
     def base_velocity(self) -> tuple[np.ndarray, np.ndarray]:
@@ -343,7 +306,7 @@ class HuskyWorld:
         hubs = self.wheel_centers @ rot.T
         z = float(np.max(ground - hubs[:, 2])) + self.wheel_radius + drop
         pybullet.resetBasePositionAndOrientation(
-            self.husky_id, [float(x), float(y), z], _quaternion_from_matrix(rot),
+            self.husky_id, [float(x), float(y), z], tuple(rpy_to_quat(*matrix_to_rpy(rot))),
             physicsClientId=self.client)
         pybullet.resetBaseVelocity(self.husky_id, [0, 0, 0], [0, 0, 0],
                                    physicsClientId=self.client)
