@@ -19,14 +19,13 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
-import yaml
-
 from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
 from uneven_planner.nav.transforms import rotation_matrix
 from uneven_planner.ros import conversions
 from uneven_planner.ros import husky_sim_node
 from uneven_planner.sim.lidar import DEFAULT_MOUNT
 from uneven_planner.sim.terrains import make_terrain
+import yaml
 
 pytestmark = pytest.mark.slow
 

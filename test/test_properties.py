@@ -74,8 +74,8 @@ def test_max_points_is_inclusive(width, height):
        resolution=st.floats(0.01, 5.0), origin=st.tuples(st.floats(-100, 100),
                                                          st.floats(-100, 100)),
        frac=st.tuples(st.floats(0.0, 1.0), st.floats(0.0, 1.0)))
-def test_saved_terrain_loads_and_interpolates_within_its_cells(tmp_path, ny, nx, seed,
-                                                             resolution, origin, frac):
+def test_saved_terrain_loads_and_interpolates_within_its_cells(
+        tmp_path, ny, nx, seed, resolution, origin, frac):
     heights = np.random.default_rng(seed).normal(scale=3.0, size=(ny, nx))
     path = tmp_path / 'saved.npz'
     save_terrain(path, TerrainGrid(heights, resolution, origin))
