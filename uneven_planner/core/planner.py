@@ -16,7 +16,11 @@ world.
 
 Defaults, measured on the generated terrains (start (-3.5, 0), goal (3.5, 0)): the pose
 model ``'reduced'`` (point contacts under the hubs; 5x cheaper gradients than ``'wheel'`` on
-the CPU), w_stability 20, epsilon 36 deg, w_theta 0.2 (the paper's larger value).
+the CPU, plans within 0.02 deg of the 'paper' and 'wheel' models' margins), w_stability 20,
+epsilon 36 deg, w_theta 0.2 (the paper's larger value). On 15 terrains (five kinds, three
+seeds) the mean worst-case margin was 34.6 deg for GD, 34.2 for CEM-100, 31.9 for CEM-20 and
+30.5 without c_s (37.8 / 37.6 / 28.3 / 24.7 on the ``hazard`` kind); GD took ~70 ms a plan
+and CEM-100 ~1.8 s on the loaded 2-core CPU.
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ Each iteration is ONE jit-compiled function (compiled once per basis, cost optio
 shape): the value and the gradient of c_r + c_s at the feasible iterate xi_t, through the pose
 NLS's implicit gradients, and the optimiser's update to xi_bar_(t+1); then the projection QP
 (``projection.Projector``: OSQP set up once, only q / l / u change) gives the feasible
-xi_(t+1). Choices, measured on the ``hazard`` terrains:
+xi_(t+1). Choices, measured on the generated terrains (``sim.terrains``):
 
 - Adam (optax) with b1 = ``momentum``, not plain momentum SGD: its steps are in metres of
   control-point motion whatever the scale of the gradient, so one learning rate works on flat
