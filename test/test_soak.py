@@ -27,4 +27,6 @@ def test_short_soak_reports_memory_latency_and_rate(tmp_path):
 
 def test_bad_arguments_exit_2(capsys):
     assert main(['--duration', '0']) == 2
-    assert 'soak: error' in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert err.startswith('uneven-planner: error: ') and '--duration' in err
+    assert len(err.strip().splitlines()) == 1
