@@ -61,9 +61,8 @@ from uneven_planner.core.vehicle import Vehicle
 MODELS = ('paper', 'reduced', 'wheel', 'wheel3')
 # The best match to the PyBullet Husky in validate-pose (one-sided three-wheel contact).
 DEFAULT_MODEL = 'wheel3'
-DEFAULT_ITERATIONS = {'paper': 6, 'reduced': 5, 'wheel': 5, 'wheel3': 5}
+DEFAULT_ITERATIONS = {'paper': 4, 'reduced': 4, 'wheel': 4, 'wheel3': 3}
 WHEEL_REFINEMENTS = 1  # contact-point refinements of the 'wheel' models (see _wheel_contact)
-STANCE_ITERATIONS = 3  # Newton iterations per three-wheel stance, from the four-wheel solution
 GRID_RESOLUTION = 0.05  # metres
 GRID_HALF_SIZE = PATCH_RADIUS + 0.5  # metres: the 7 m patch plus the wheels' reach
 
@@ -175,11 +174,11 @@ def _grid_eval(table, origin, resolution, x, y, order):
     x, y = jnp.broadcast_arrays(x, y)
     gx = (x - origin[0]) / resolution
     gy = (y - origin[1]) / resolution
-    ix = jnp.clip(jnp.floor(gx), 0, nx - 2)
-    iy = jnp.clip(jnp.floor(gy), 0, ny - 2)
+    # Materialised as floats: XLA folds the integer version of the barrier away.
+    ix, iy = _barrier([jnp.clip(jnp.floor(gx), 0, nx - 2), jnp.clip(jnp.floor(gy), 0, ny - 2)])
     s, t = gx - ix, gy - iy
     # One (2, 8) slice per point: x nodes i, i+1; y nodes j, j+1 with their 4 fields each.
-    start = _barrier([ix.astype(jnp.int32), 4 * iy.astype(jnp.int32)])
+    start = [ix.astype(jnp.int32), 4 * iy.astype(jnp.int32)]
     dims = jax.lax.GatherDimensionNumbers(offset_dims=(x.ndim, x.ndim + 1),
                                           collapsed_slice_dims=(), start_index_map=(0, 1))
     w = jax.lax.gather(table.reshape(nx, ny * 4), jnp.stack(start, axis=-1), dims, (2, 8),
@@ -555,48 +554,75 @@ def _iterate(step, u, iterations):
         last = functools.reduce(jnp.maximum, [jnp.max(jnp.abs(a - b)) for a, b in zip(new, v)])
         return new, last
 
-    return jax.lax.fori_loop(0, iterations, body, (u, jnp.full((), jnp.inf, u[0].dtype)))
+    return jax.lax.fori_loop(0, iterations, body, (u, jnp.full((), jnp.inf, u[0].dtype)),
+                             unroll=True)
 
 
-def _predict_one(model, iterations, unrolled, theta, warm):
+def _one_sided(start, theta, iterations, tol, all_stances):
+    """'wheel3': the four-wheel fit and the three-wheel stance the vehicle rests in.
+
+    The stances lift one wheel of the diagonal that floats in the four-wheel fit: its gaps
+    form a twist (+d, -d, +d, -d), which the pose's three degrees of freedom cannot change to
+    first order, so its sign at the start pose already names that diagonal (``all_stances``
+    tries all four). The fit and the stances are solved together (one batched solve; each
+    stance is a square system, so Gauss-Newton is Newton there). A stance is admissible if its
+    lifted wheel does not penetrate; of those the one with the lowest centre of mass is kept
+    (else the least penetrating). Returns the fit, the stance, its contact mask and whether
+    both converged.
+    """
+    geometry, yaw = theta[1], theta[4]
+    dtype = geometry.radius.dtype
+    if all_stances:
+        candidates = jnp.arange(4)
+    else:
+        gap = _wheel_gaps(start, theta)
+        twist = gap[0] - gap[1] + gap[2] - gap[3]
+        candidates = jnp.where(twist > 0, jnp.array([0, 2]), jnp.array([1, 3]))
+    masks = jnp.concatenate([jnp.ones((1, 4), dtype),
+                             1.0 - jax.nn.one_hot(candidates, 4, dtype=dtype)])
+    solved, lasts = jax.vmap(lambda m: _iterate(
+        lambda v: _gn_step(_wheel_gaps, v, theta, m), start, iterations))(masks)
+    fit = jnp.stack([s[0] for s in solved])
+    stances = tuple(s[1:] for s in solved)
+    gaps = jax.vmap(lambda v: _wheel_gaps(v, theta))(stances)
+    lifted = jnp.take_along_axis(gaps, candidates[:, None], axis=1)[:, 0]
+    com_z = stances[0] + _rotate(_trig(yaw, stances[1], stances[2]), tuple(geometry.com))[2]
+    valid = lifted >= -10.0 * tol
+    choice = jnp.where(jnp.any(valid), jnp.argmin(jnp.where(valid, com_z, jnp.inf)),
+                       jnp.argmax(lifted))
+    converged = (lasts[0] < tol) & (lasts[1 + choice] < tol)
+    return fit, jnp.stack([s[choice] for s in stances]), masks[1 + choice], converged
+
+
+def _predict_one(model, iterations, unrolled, theta, warm, all_stances=False):
     """Pose of one planar pose; theta = (terrain, geometry, x, y, yaw).
 
     With ``unrolled`` the solver's iterations are differentiated instead of the optimality
-    condition (slower; a reference for the implicit gradients).
+    condition (slower; a reference for the implicit gradients); ``all_stances``: see
+    ``_one_sided``.
     """
-    terrain, geometry, _, _, yaw = theta
-    dtype = geometry.radius.dtype
-    tol = _tolerance(dtype)
+    terrain, geometry = theta[:2]
+    tol = _tolerance(geometry.radius.dtype)
     fixed = theta if unrolled else jax.lax.stop_gradient(theta)
     start = _flat_start(fixed) if warm is None else (warm[0], warm[1], warm[2])
     if not unrolled:
         start = jax.lax.stop_gradient(start)
-    ones = jnp.ones(4, dtype)
+    ones = jnp.ones(4, geometry.radius.dtype)
     mask = ones
     if model == 'paper':
         body, _ = _world(start, fixed, geometry.contact)
         ground = surface(terrain, body[0], body[1])[0]
         state, last = _iterate(lambda s: _paper_step(s, fixed),
                                start + (body[0], body[1], ground), iterations)
-        u = jnp.concatenate([jnp.stack(state[:3])] + list(state[3:]))
-        four = u
+        u = four = jnp.concatenate([jnp.stack(state[:3])] + list(state[3:]))
+        converged = last < tol
+    elif model == 'wheel3':
+        four, u, mask, converged = _one_sided(start, fixed, iterations, tol, all_stances)
     else:
-        gaps = _GAPS[model]
-        state, last = _iterate(lambda v: _gn_step(gaps, v, fixed, ones), start, iterations)
+        state, last = _iterate(lambda v: _gn_step(_GAPS[model], v, fixed, ones), start,
+                               iterations)
         u = four = jnp.stack(state)
-    converged = last < tol
-    if model == 'wheel3':
-        masks = 1.0 - jnp.eye(4, dtype=dtype)
-        stances, lasts = jax.vmap(lambda m: _iterate(
-            lambda v: _gn_step(_wheel_gaps, v, fixed, m), state, STANCE_ITERATIONS))(masks)
-        lifted = jnp.diagonal(jax.vmap(lambda v: _wheel_gaps(v, fixed))(stances))
-        com_z = stances[0] + _rotate(_trig(yaw, stances[1], stances[2]), tuple(geometry.com))[2]
-        valid = lifted >= -10.0 * tol
-        choice = jnp.where(jnp.any(valid), jnp.argmin(jnp.where(valid, com_z, jnp.inf)),
-                           jnp.argmax(lifted))
-        u = jnp.stack([s[choice] for s in stances])
-        mask = masks[choice]
-        converged = converged & (lasts[choice] < tol)
+        converged = last < tol
     if not unrolled:
         u = _implicit(model, jax.lax.stop_gradient(u), theta, mask)
         four = jax.lax.stop_gradient(four)  # the residual's gradient is its partial derivative
@@ -620,13 +646,20 @@ def _terrain_dtype(terrain: Terrain) -> Any:
     return (terrain.table if isinstance(terrain, TerrainGrid) else terrain.a).dtype
 
 
+def _as(value: Any, dtype: Any) -> jax.Array:
+    """``value`` as a JAX array of ``dtype``, without a conversion (~70 us) if it is one."""
+    if isinstance(value, jax.Array) and value.dtype == dtype:
+        return value
+    return jnp.asarray(value, dtype)
+
+
 def _warm_start(warm, dtype):
     """(..., 3) array of (z, roll, pitch) from a Pose, a tuple or None."""
     if warm is None:
         return None
     if isinstance(warm, Pose):
         warm = (warm.z, warm.roll, warm.pitch)
-    return jnp.stack(jnp.broadcast_arrays(*[jnp.asarray(w, dtype) for w in warm]), axis=-1)
+    return jnp.stack(jnp.broadcast_arrays(*[_as(w, dtype) for w in warm]), axis=-1)
 
 
 @functools.partial(jax.jit, static_argnames=('model', 'iterations', 'unrolled'))
@@ -673,7 +706,7 @@ def predict_pose(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array,
     """
     iterations = _check(model, iterations)
     dtype = _terrain_dtype(terrain)
-    x, y, yaw = (jnp.asarray(v, dtype) for v in (x, y, yaw))
+    x, y, yaw = (_as(v, dtype) for v in (x, y, yaw))
     warm = _warm_start(warm, dtype)
     return _predict_single(terrain, _geometry(vehicle, dtype), x, y, yaw, warm,
                            model=model, iterations=iterations, unrolled=bool(unrolled))
@@ -688,7 +721,7 @@ def predict_poses(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array
     """
     iterations = _check(model, iterations)
     dtype = _terrain_dtype(terrain)
-    x, y, yaw = (jnp.asarray(v, dtype) for v in (x, y, yaw))
+    x, y, yaw = (_as(v, dtype) for v in (x, y, yaw))
     warm = _warm_start(warm, dtype)
     return _predict_batch(terrain, _geometry(vehicle, dtype), x, y, yaw, warm,
                           model=model, iterations=iterations, unrolled=bool(unrolled))
