@@ -88,3 +88,17 @@ def test_bad_parameters():
         Lidar(min_range=5.0, max_range=1.0)
     with pytest.raises(ValueError):
         Lidar(channels=0)
+
+
+def test_rays_are_cast_only_within_the_heights_of_the_world():
+    """Up, down and level rays from 1 m above a slab of ground from z = -0.5 to 0.2 m."""
+    lidar = Lidar(channels=1, azimuth_steps=1, min_range=0.5, max_range=20.0)
+    dir_z = np.array([0.5, -0.5, 0.0, -1e-9])
+    near, far = lidar._span(dir_z, 1.0, (-0.5, 0.2))
+    assert near[0] >= far[0]  # upwards: nothing to hit
+    np.testing.assert_allclose([near[1], far[1]], [1.6, 3.0])  # enters at z = 0.2, leaves at -0.5
+    assert near[2] >= far[2]  # level above the ground
+    assert near[3] == pytest.approx(8e8) and near[3] >= far[3]  # nearly level: beyond range
+    near, far = lidar._span(dir_z, 0.0, (-0.5, 0.2))
+    np.testing.assert_allclose([near[0], far[0]], [0.5, 0.4])  # leaves the slab before 0.5 m
+    np.testing.assert_allclose([near[2], far[2]], [0.5, 20.0])  # level inside: whole range

@@ -82,14 +82,22 @@ class Lidar:
         return np.array([x, y, z]) + body @ self.mount_xyz, body @ self.mount_rotation
 
     def scan(self, world: HuskyWorld) -> np.ndarray:
-        """Cast every ray once; return the hits as (M, 3) float32 points in the sensor frame."""
+        """Cast every ray once; return the hits as (M, 3) float32 points in the sensor frame.
+
+        Each ray is cast only over the part of [min_range, max_range] inside the heights
+        spanned by the world's bodies (but the Husky): nothing outside them can be hit, so
+        the hits are the same, and the rays above the terrain (half of them on level ground)
+        cost nothing.
+        """
         origin, rot = self.sensor_pose(world)
         world_dirs = self.directions @ rot.T
-        starts = origin + self.min_range * world_dirs
-        ends = origin + self.max_range * world_dirs
-        fractions = np.full(self.ray_count, np.nan)
-        for lo in range(0, self.ray_count, MAX_RAYS_PER_BATCH):
-            hi = min(lo + MAX_RAYS_PER_BATCH, self.ray_count)
+        near, far = self._span(world_dirs[:, 2], origin[2], _height_span(world))
+        cast = np.flatnonzero(near < far)
+        starts = origin + near[cast, None] * world_dirs[cast]
+        ends = origin + far[cast, None] * world_dirs[cast]
+        fractions = np.full(cast.size, np.nan)
+        for lo in range(0, cast.size, MAX_RAYS_PER_BATCH):
+            hi = min(lo + MAX_RAYS_PER_BATCH, cast.size)
             # Lists, not arrays: PyBullet silently returns no hits for numpy arguments.
             results = pybullet.rayTestBatch(starts[lo:hi].tolist(), ends[lo:hi].tolist(),
                                             numThreads=self.num_threads,
@@ -98,5 +106,33 @@ class Lidar:
                 if hit[0] >= 0 and hit[0] != world.husky_id:
                     fractions[i] = hit[2]
         hit = np.isfinite(fractions)
-        ranges = self.min_range + fractions[hit] * (self.max_range - self.min_range)
-        return (self.directions[hit] * ranges[:, None]).astype(np.float32)
+        rays = cast[hit]
+        ranges = near[rays] + fractions[hit] * (far[rays] - near[rays])
+        return (self.directions[rays] * ranges[:, None]).astype(np.float32)
+
+    def _span(self, dir_z: np.ndarray, origin_z: float,
+              heights: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
+        """Per ray, the distances (near, far) between which it lies within ``heights``."""
+        low, high = heights
+        near = np.full(dir_z.shape, self.min_range)
+        far = np.full(dir_z.shape, self.max_range)
+        with np.errstate(divide='ignore', invalid='ignore'):
+            t_low, t_high = (low - origin_z) / dir_z, (high - origin_z) / dir_z
+        level = dir_z == 0.0
+        entry = np.where(level, -np.inf, np.minimum(t_low, t_high))
+        exit_ = np.where(level, np.inf, np.maximum(t_low, t_high))
+        if not low <= origin_z <= high:
+            exit_ = np.where(level, -np.inf, exit_)  # a level ray above or below: no hit
+        return np.maximum(near, entry), np.minimum(far, exit_)
+
+
+def _height_span(world: HuskyWorld, margin: float = 0.01) -> tuple[float, float]:
+    """Lowest and highest z of the world's bodies other than the Husky (their AABBs)."""
+    low, high = np.inf, -np.inf
+    for index in range(pybullet.getNumBodies(physicsClientId=world.client)):
+        body = pybullet.getBodyUniqueId(index, physicsClientId=world.client)
+        if body == world.husky_id:
+            continue
+        lower, upper = pybullet.getAABB(body, physicsClientId=world.client)
+        low, high = min(low, lower[2]), max(high, upper[2])
+    return low - margin, high + margin
