@@ -17,7 +17,7 @@ K = 24  # poses per batch everywhere, so each model compiles once for the whole 
 
 
 def plane(sx: float, sy: float, z0: float = 0.3, w: float = 1e-4) -> FourierTerrain:
-    """z = z0 + sx x + sy y near the origin: sines of a 60 km wavelength (error < 1e-8 m)."""
+    """Plane z = z0 + sx x + sy y near the origin: sines of a 60 km wavelength (error < 1e-8 m)."""
     return FourierTerrain(cos_freqs=jnp.zeros((1, 2)), a=jnp.array([z0]),
                           sin_freqs=jnp.array([[w, 0.0], [0.0, w]]),
                           b=jnp.array([sx / w, sy / w]), center=jnp.zeros(2),
@@ -25,7 +25,7 @@ def plane(sx: float, sy: float, z0: float = 0.3, w: float = 1e-4) -> FourierTerr
 
 
 def saddle(c: float, w: float = 0.01) -> FourierTerrain:
-    """z = c x y near the origin: c / (2 w^2) (cos w(x - y) - cos w(x + y))."""
+    """Saddle z = c x y near the origin: c / (2 w^2) (cos w(x - y) - cos w(x + y))."""
     k = c / (2.0 * w * w)
     return FourierTerrain(cos_freqs=jnp.array([[w, -w], [w, w]]), a=jnp.array([k, -k]),
                           sin_freqs=jnp.zeros((1, 2)), b=jnp.zeros(1), center=jnp.zeros(2),

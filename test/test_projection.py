@@ -43,7 +43,8 @@ def test_agrees_with_reference_and_is_feasible(projector):
         _assert_feasible(ref, a_eq, b_eq, a, b)
         active += bool(np.any(a @ ref - b > -1e-7))
         xi = got
-    assert active >= 10  # the bounds really bind in a good share of the cases
+    # The bounds bind in a good share of the cases (OSQP) and not in others (closed form).
+    assert 10 <= active <= 30
 
 
 def test_gradient_steps_against_a_bound(projector):

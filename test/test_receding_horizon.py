@@ -14,7 +14,7 @@ from uneven_planner.core.terrain import height, height_and_gradient
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.receding_horizon import CoverageGrid, footprint_points, PoseHistory
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
-from uneven_planner.nav.receding_horizon import sensor_to_odom
+from uneven_planner.nav.receding_horizon import sensor_to_odom, warm_up
 from uneven_planner.nav.transforms import Extrinsics
 from uneven_planner.sim.terrains import make_terrain
 
@@ -171,7 +171,7 @@ def test_drives_to_a_far_goal_through_local_goals_and_stops(terrain_grid):
 def test_real_planner_closes_the_loop_on_hills(terrain_grid):
     from uneven_planner.core.planner import Planner, PlannerConfig
     planner = Planner(PlannerConfig(), VEHICLE)
-    planner.warmup()
+    assert warm_up(planner, VEHICLE).is_final
     # Latencies are wall time, the loop's clock is simulated: no lead from them here.
     rh = RecedingHorizonPlanner(planner, VEHICLE, clock=lambda: 0.0)
     reports = drive(rh, terrain_grid, Robot(terrain_grid, -5.0, -1.0, yaw=0.3), (5.0, 1.0))
@@ -489,3 +489,21 @@ def test_config_is_validated():
         RecedingHorizonConfig(patch_margin=7.0)
     with pytest.raises(ValueError, match='goal'):
         make_rh().set_goal((math.nan, 0.0), 0.0)
+
+
+def test_warm_up_runs_the_three_kinds_of_replan():
+    """From rest to a local goal, warm-started from the plan's reference, to the goal."""
+    planner = KinematicPlanner()
+    report = warm_up(planner, VEHICLE)
+    assert report.planned and report.is_final
+    first, second, third = planner.problems
+    assert planner.warms[0] is None and planner.warms[1] is not None
+    assert first.start_vel == (0.0, 0.0) and np.hypot(*second.start_vel) > 0.1
+    assert np.hypot(*np.subtract(third.goal_pos, third.start_pos)) < 2.5
+
+
+def test_warm_up_that_cannot_plan_says_why():
+    planner = KinematicPlanner()
+    planner.override = {'theta': np.full((100, 4), 0.01)}
+    with pytest.raises(RuntimeError, match='warm-up: no plan .*tip-over margin'):
+        warm_up(planner, VEHICLE)

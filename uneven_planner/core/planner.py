@@ -345,10 +345,15 @@ def transform_xi(xi: np.ndarray, from_frame: Frame, to_frame: Frame) -> np.ndarr
     points is the rigidly moved curve.
     """
     points = np.asarray(xi, dtype=float).reshape(2, -1).T
-    world = np.asarray(costs.to_world(np.asarray(from_frame), points, points, points)[0])
-    c, s = math.cos(to_frame[2]), math.sin(to_frame[2])
-    local = (world - np.asarray(to_frame[:2])) @ np.array([[c, -s], [s, c]])
+    world = points @ _rotation(from_frame[2]).T + np.asarray(from_frame[:2])
+    local = (world - np.asarray(to_frame[:2])) @ _rotation(to_frame[2])
     return local.T.reshape(-1)
+
+
+def _rotation(yaw: float) -> np.ndarray:
+    """The 2-D rotation matrix by ``yaw`` (NumPy: no JAX dispatch on the replan path)."""
+    c, s = math.cos(yaw), math.sin(yaw)
+    return np.array([[c, -s], [s, c]])
 
 
 def goal_aligned_problem(center: tuple[float, float], start_pos: tuple[float, float],
@@ -395,8 +400,7 @@ def _feasible(pos: np.ndarray, evaluation: costs.Evaluation, problem: PlanningPr
               evaluation.pose.pitch]
     if not all(np.all(np.isfinite(a)) for a in arrays):
         return False
-    c, s = math.cos(frame[2]), math.sin(frame[2])
-    pos = (pos - np.asarray(frame[:2])) @ np.array([[c, -s], [s, c]])
+    pos = (pos - np.asarray(frame[:2])) @ _rotation(frame[2])
     ends = (np.hypot(*(pos[0] - problem.start_pos)) < ENDPOINT_TOLERANCE
             and np.hypot(*(pos[-1] - problem.goal_pos)) < ENDPOINT_TOLERANCE)
     inside = (np.all(pos >= np.asarray(problem.lower_xy) - BOUND_TOLERANCE)

@@ -54,6 +54,11 @@ class Projector:
     KKT factorisation is reused across calls (refactorised only when adaptive rho changes),
     and each solve starts from the previous primal-dual solution.
 
+    Most gradient steps leave every sample inside the bounds; then the QP's solution is the
+    affine projection onto A_eq xi = b_eq alone (the inequalities are inactive at it, and the
+    problem is strictly convex), which ``project`` computes in closed form with the
+    pseudo-inverse of A_eq and returns without calling OSQP. OSQP solves the rest.
+
     Tolerances: eps_abs = eps_rel = 1e-6 with polishing, which lands on the active set and
     leaves errors ~1e-12 (OSQP's default 1e-3 leaves cm-level errors). Where polishing fails
     (a degenerate active set: the curve touching a bound between two samples), ADMM's 1e-6
@@ -69,6 +74,9 @@ class Projector:
         self.num_steps = basis.num_steps
         self.num_coeffs = basis.num_coeffs
         self._num_eq = a_eq.shape[0]
+        self._a_eq_pinv = np.linalg.pinv(a_eq)
+        self._null = np.eye(self.num_coeffs) - self._a_eq_pinv @ a_eq
+        self._positions = positions
         self._eps = eps
         self._polish = polish
         matrix = sp.csc_matrix(np.vstack([a_eq, positions]))
@@ -98,6 +106,10 @@ class Projector:
             raise ProjectionError('projection input is not finite')
         if not np.all(lower <= upper):
             raise ProjectionError(f'empty position bounds: lower {lower} > upper {upper}')
+        affine = self._null @ xi_bar + self._a_eq_pinv @ b_eq
+        samples = (self._positions @ affine).reshape(2, -1)
+        if np.all((samples >= lower[:, None]) & (samples <= upper[:, None])):
+            return affine
         k = self.num_steps
         l_vec = np.concatenate([b_eq, np.repeat(lower, k)])
         u_vec = np.concatenate([b_eq, np.repeat(upper, k)])

@@ -47,11 +47,13 @@ def height(terrain: FourierTerrain, x: jax.Array, y: jax.Array) -> jax.Array:
     return height_and_gradient(terrain, x, y)[0]
 
 
+@jax.jit
 def height_and_gradient(terrain: FourierTerrain, x: jax.Array,
                         y: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Height and its analytic gradient (z, dz/dx, dz/dy) at world (x, y).
 
     The gradient reuses the sines and cosines of the height, so it costs one evaluation.
+    Jitted (once per shape): op-by-op dispatch cost milliseconds per call on the replan path.
     """
     u = jnp.asarray(x) - terrain.center[0]
     v = jnp.asarray(y) - terrain.center[1]

@@ -209,8 +209,10 @@ def fit_ridge(points, center, radius: float = PATCH_RADIUS,
     data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
     if not np.isfinite(ridge) or ridge < 0.0:
         raise ValueError(f'ridge must be a non-negative number, got {ridge!r}')
+    # NumPy scalars, not Python floats: the outputs are then not weakly typed, so functions
+    # jitted on a fitted terrain compile once, not once more than for any other terrain.
     cos_freqs, a, sin_freqs, b = _ridge_solver(num_frequencies)(
-        data, lattice_spacing(radius), ridge)
+        data, np.float64(lattice_spacing(radius)), np.float64(ridge))
     if not (np.all(np.isfinite(a)) and np.all(np.isfinite(b))):
         raise ValueError(f'the normal equations are singular for these points; use a ridge '
                          f'weight above {ridge:g}')

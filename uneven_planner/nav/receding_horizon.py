@@ -794,3 +794,65 @@ class RecedingHorizonPlanner:
         """Return the number of replans so far (the statistics cover the last 1000)."""
         with self._lock:
             return self._replans
+
+
+def warm_up(planner: PlannerLike, vehicle: Vehicle = Vehicle(),
+            config: RecedingHorizonConfig = RecedingHorizonConfig(),
+            tracking: Optional[Mapping[str, float]] = None) -> CycleReport:
+    """Compile every JAX function a planning cycle runs, for the shapes it runs them at.
+
+    Drives a throwaway :class:`RecedingHorizonPlanner` on ``planner`` over gently rolling
+    synthetic ground through the three kinds of replan a run makes: to a local goal from
+    rest, from the plan's reference state warm-started from it, and to a goal inside the
+    patch. Otherwise compilation (or loading from JAX's cache) falls on the first real
+    replans, 0.2-1 s each. Returns the last cycle's report (its ``terrain`` is a fitted
+    patch); raises RuntimeError if a cycle does not plan, since then neither would the robot.
+    """
+    rh = RecedingHorizonPlanner(planner, vehicle, config, tracking)
+    spacing = config.map_cell_size
+    axis = np.arange(-config.map_keep_radius, config.map_keep_radius + 1e-9, spacing)
+    gx, gy = np.meshgrid(axis, axis)
+    ground = np.column_stack([gx.ravel(), gy.ravel(),
+                              0.1 * np.sin(0.5 * gx.ravel()) * np.cos(0.4 * gy.ravel())])
+
+    def arrive(x: float, y: float, vx: float, vy: float, stamp: float) -> None:
+        height = 0.1 * math.sin(0.5 * x) * math.cos(0.4 * y)
+        rh.on_odom(_RestState(x, y, height + vehicle.base_link_height, 0.0, 0.0,
+                              math.atan2(vy, vx) if math.hypot(vx, vy) > 1e-3 else 0.0,
+                              vx, vy), stamp)
+        rh.on_cloud(ground, stamp)
+
+    def planned(now: float) -> CycleReport:
+        report = rh.cycle(now)
+        if not report.planned:
+            raise RuntimeError(f'warm-up: no plan on synthetic ground at t = {now:g} s: '
+                               f'{report.status.message}')
+        rh.command(now)  # installs the plan
+        return report
+
+    arrive(0.0, 0.0, 0.0, 0.0, 0.0)
+    rh.set_goal((3.0 * config.patch_radius, 0.0), 0.0)
+    first = planned(0.0)
+    # Past the point where replan_remaining_s of the plan remain, on the plan.
+    later = first.start_time + float(first.result.times[-1]) - config.replan_remaining_s + 0.5
+    tau = later - first.start_time
+    pos = [float(np.interp(tau, first.result.times, first.result.pos[:, i])) for i in (0, 1)]
+    vel = [float(np.interp(tau, first.result.times, first.result.vel[:, i])) for i in (0, 1)]
+    arrive(pos[0], pos[1], vel[0], vel[1], later)
+    planned(later)
+    rh.set_goal((pos[0] + 2.0, pos[1]), later)
+    return planned(later)
+
+
+@dataclass(frozen=True)
+class _RestState:
+    """An odometry state of :func:`warm_up` (the fields of :class:`OdomLike`)."""
+
+    x: float
+    y: float
+    z: float
+    roll: float
+    pitch: float
+    yaw: float
+    vx: float
+    vy: float

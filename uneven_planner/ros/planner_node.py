@@ -51,12 +51,11 @@ from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import ColorRGBA
 from uneven_planner.core.planner import Planner, PlannerConfig
 from uneven_planner.core.terrain import height
-from uneven_planner.core.terrain_fit import fit_ridge
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.cloud_codec import CloudError
 from uneven_planner.nav.receding_horizon import base_extrinsics, CycleReport
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
-from uneven_planner.nav.receding_horizon import Status
+from uneven_planner.nav.receding_horizon import Status, warm_up
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
 from uneven_planner.ros.conversions import cloud_to_xyz, make_twist, make_twist_stamped
@@ -326,6 +325,7 @@ class PlannerNode(Node):
             raise PlannerNodeError(str(error)) from None
         tracking = {spec.name.split('.', 1)[1]: p[spec.name] for spec in TRACKING_PARAMETERS}
         self.planner = Planner(planner_config, vehicle)
+        self._tracking = tracking
         self.rh = RecedingHorizonPlanner(self.planner, vehicle, receding, tracking)
         self._ready = threading.Event()
         self._stop = threading.Event()
@@ -564,18 +564,11 @@ class PlannerNode(Node):
     # ------------------------------------------------------------------ planning thread
 
     def _warmup(self) -> None:
-        """Compile the terrain fit, the planner and the marker evaluation for their shapes."""
+        """Compile everything a planning cycle and the markers run, for their shapes."""
         started = time.monotonic()
-        cfg = self.rh.config
-        rng = np.random.default_rng(0)
-        radius = cfg.patch_radius
-        xy = rng.uniform(-radius, radius, size=(20000, 2))
-        points = np.column_stack([xy, 0.1 * np.sin(xy[:, 0]) * np.cos(xy[:, 1])])
-        terrain = fit_ridge(points, (0.0, 0.0), radius=radius,
-                            num_frequencies=cfg.num_frequencies)
-        self.planner.warmup(cfg.num_frequencies)
+        report = warm_up(self.planner, self.rh.vehicle, self.rh.config, self._tracking)
         if self._p['publish_markers']:
-            self._patch_heights(terrain)
+            self._patch_heights(report.terrain)
         self._warmup_s = time.monotonic() - started
 
     def _planning_loop(self) -> None:
