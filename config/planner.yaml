@@ -98,7 +98,7 @@ planner_node:
     pose_model: reduced             # paper | reduced | wheel | wheel3
     warm_iterations: 2              # gd: Gauss-Newton iterations from the previous poses
     detours: [-3.0, -1.5, 1.5, 3.0] # gd: lateral offsets (m) of the candidate starts
-    starts: 2                       # gd: candidates that descend side by side
+    starts: 1                       # gd: candidates that descend side by side
     num_steps: 100                  # trajectory samples K (paper: 100)
     dt: 0.2                         # s between samples (paper: 0.2): a 19.8 s horizon
     order: 10                       # polynomial degree per axis (paper: 10)

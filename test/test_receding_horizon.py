@@ -502,6 +502,14 @@ def test_warm_up_runs_the_three_kinds_of_replan():
     assert np.hypot(*np.subtract(third.goal_pos, third.start_pos)) < 2.5
 
 
+def test_warm_up_when_every_cycle_replans():
+    """replan_remaining_s beyond the horizon: the warm replan comes 0.5 s after the first."""
+    planner = KinematicPlanner()
+    config = RecedingHorizonConfig(replan_remaining_s=30.0)
+    assert warm_up(planner, VEHICLE, config).is_final
+    assert planner.warms[1] is not None
+
+
 def test_warm_up_that_cannot_plan_says_why():
     planner = KinematicPlanner()
     planner.override = {'theta': np.full((100, 4), 0.01)}

@@ -19,8 +19,9 @@ model ``'reduced'`` (point contacts under the hubs; 5x cheaper gradients than ``
 the CPU, plans within 0.02 deg of the 'paper' and 'wheel' models' margins), w_stability 20,
 epsilon 36 deg, w_theta 0.2 (the paper's larger value). On 15 terrains (five kinds, three
 seeds) the mean worst-case margin was 34.6 deg for GD, 34.2 for CEM-100, 31.9 for CEM-20 and
-30.5 without c_s (37.8 / 37.6 / 28.3 / 24.7 on the ``hazard`` kind); GD took ~70 ms a plan
-and CEM-100 ~1.8 s on the loaded 2-core CPU.
+30.5 without c_s (37.8 / 37.6 / 28.3 / 24.7 on the ``hazard`` kind), with two descending GD
+starts (one, the default since, gave the same margins on 32 of 36 pairs); a GD plan takes
+~40 ms and CEM-100 ~0.47 s on a quiet 2-core CPU (``uneven-planner bench``).
 """
 
 from __future__ import annotations
@@ -103,7 +104,7 @@ class PlannerConfig:
     pose_model: str = 'reduced'
     warm_iterations: int = 2
     detours: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)
-    starts: int = 2
+    starts: int = 1
     num_steps: int = 100
     dt: float = 0.2
     order: int = 10

@@ -19,8 +19,9 @@ xi_(t+1). Choices, measured on the generated terrains (``sim.terrains``):
   pit (a small lateral shift adds roll before it removes pitch), so candidates (that path
   bent sideways by ``detours`` metres, and the warm start) are ranked by one batched,
   gradient-free evaluation, and the best ``starts`` of them descend side by side (the step is
-  vmapped over them). Two starts found lower costs than one on ridges and ditches (where the
-  best-ranked start is often the wrong side of a crest); three found nothing more.
+  vmapped over them). The default is one: on 36 start/goal pairs (hills, ditch, hazard,
+  ridge; seeds 0-2) one start gave the same worst-case margin as two in 32, a 3.3 deg better
+  one in 1 and 0.1-0.6 deg worse ones in 3, in 60% of the time.
 - Stopping: for every start, the relative cost change below ``rtol`` and the largest
   coefficient step below ``xtol`` metres for ``patience`` consecutive iterations, or
   ``iterations``. The best feasible iterate of all starts (all iterates are feasible after
@@ -73,7 +74,7 @@ class GDSettings:
     patience: int = 3
     warm_iterations: int = 2
     detours: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)
-    starts: int = 2
+    starts: int = 1
 
     def __post_init__(self) -> None:
         """Reject options the loop cannot use."""

@@ -9,12 +9,13 @@ from __future__ import annotations
 import os
 
 from uneven_planner.core.terrain_file import save_terrain
+from uneven_planner.nav.stats import percentiles
 from uneven_planner.ros.sim_run import run_sim, SimRun
 from uneven_planner.sim.terrains import HAZARD_GOAL, HAZARD_START, make_terrain
 
 ROW_KEYS = ('reached', 'tipped', 'final_distance_m', 'time_s', 'min_tipover_angle_deg',
             'max_abs_roll_deg', 'max_abs_pitch_deg', 'replan_latency_ms', 'cmd_vel_rate_hz',
-            'replans')
+            'replans', 'replan_latencies_ms')
 
 
 def run_campaign(out_dir: str, terrains: int = 6, timeout_s: float = 180.0) -> dict:
@@ -32,7 +33,12 @@ def run_campaign(out_dir: str, terrains: int = 6, timeout_s: float = 180.0) -> d
             row = {'terrain': f'hazard seed {seed}', 'use_stability': use_stability}
             row.update({k: report[k] for k in ROW_KEYS})
             rows.append(row)
-    return {'rows': rows, 'table': markdown_table(rows)}
+    pooled = percentiles(ms for row in rows for ms in row['replan_latencies_ms'])
+    count = sum(len(row['replan_latencies_ms']) for row in rows)
+    table = markdown_table(rows) + (
+        f'\n\nAll {count} replans of the campaign: latency p50 {pooled["p50"]:.0f} ms, '
+        f'p95 {pooled["p95"]:.0f} ms, max {pooled["max"]:.0f} ms.' if count else '')
+    return {'rows': rows, 'replan_latency_ms': pooled, 'table': table}
 
 
 def markdown_table(rows: list[dict]) -> str:

@@ -834,7 +834,8 @@ def warm_up(planner: PlannerLike, vehicle: Vehicle = Vehicle(),
     rh.set_goal((3.0 * config.patch_radius, 0.0), 0.0)
     first = planned(0.0)
     # Past the point where replan_remaining_s of the plan remain, on the plan.
-    later = first.start_time + float(first.result.times[-1]) - config.replan_remaining_s + 0.5
+    later = first.start_time + max(
+        0.5, float(first.result.times[-1]) - config.replan_remaining_s + 0.5)
     tau = later - first.start_time
     pos = [float(np.interp(tau, first.result.times, first.result.pos[:, i])) for i in (0, 1)]
     vel = [float(np.interp(tau, first.result.times, first.result.vel[:, i])) for i in (0, 1)]

@@ -11,8 +11,9 @@ Threads: the executor (SingleThreadedExecutor, main thread) runs the subscriptio
 timers on the steady clock (so commands keep coming when sim time stalls): ``cmd_vel`` at
 ``control_rate_hz``, the map update at ``map_update_rate_hz`` (the newest cloud only: a cloud
 callback replaces any unprocessed one, so nothing queues) and diagnostics. One planning
-thread compiles the JAX functions at start-up, then re-plans every ``replan_period_s`` of
-ROS time; a long solve therefore delays neither commands nor the map. The logic is in
+thread compiles the JAX functions at start-up (``receding_horizon.warm_up`` runs every kind
+of replan once on synthetic ground, so nothing compiles after 'planner ready'), then re-plans
+every ``replan_period_s`` of ROS time; a long solve therefore delays neither commands nor the map. The logic is in
 :mod:`uneven_planner.nav.receding_horizon`; this module parses, transforms and publishes.
 
 Clouds in a frame other than the odom frame are mapped into it with tf2 where it is

@@ -218,6 +218,7 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
         'max_abs_pitch_deg': float(np.degrees(np.abs(track[:, 5]).max())) if len(track) else None,
         'replan_latency_ms': latency,
         'replans': len(monitor.replan_latencies_ms),
+        'replan_latencies_ms': list(monitor.replan_latencies_ms),
         'cmd_vel_rate_hz': cmd_sim,
         'cmd_vel_rate_wall_hz': cmd_wall,
         'real_time_factor': ((float(track[-1, 0] - t_goal) / wall_s)
