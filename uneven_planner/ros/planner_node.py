@@ -13,8 +13,9 @@ timers on the steady clock (so commands keep coming when sim time stalls): ``cmd
 callback replaces any unprocessed one, so nothing queues) and diagnostics. One planning
 thread compiles the JAX functions at start-up (``receding_horizon.warm_up`` runs every kind
 of replan once on synthetic ground, so nothing compiles after 'planner ready'), then re-plans
-every ``replan_period_s`` of ROS time; a long solve therefore delays neither commands nor the map. The logic is in
-:mod:`uneven_planner.nav.receding_horizon`; this module parses, transforms and publishes.
+every ``replan_period_s`` of ROS time; a long solve therefore delays neither commands nor
+the map. The logic is in :mod:`uneven_planner.nav.receding_horizon`; this module parses,
+transforms and publishes.
 
 Clouds in a frame other than the odom frame are mapped into it with tf2 where it is
 importable (a full ROS install), else with the odometry pose nearest to the cloud's stamp and
