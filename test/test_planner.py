@@ -5,9 +5,8 @@ import json
 import numpy as np
 import pytest
 from uneven_planner.core.patch import fit_patch, footprint_reach
-from uneven_planner.core.planner import (bench_plan, goal_aligned_problem,
-                                         plan_result_to_json, Planner, PlannerConfig,
-                                         PlanResult, transform_xi, WORLD)
+from uneven_planner.core.planner import (goal_aligned_problem, plan_result_to_json, Planner,
+                                         PlannerConfig, PlanResult, transform_xi, WORLD)
 from uneven_planner.core.planning_problem import patch_bounds, PlanningError, PlanningProblem
 from uneven_planner.core.pose import terrain_grid
 from uneven_planner.core.vehicle import Vehicle
@@ -162,15 +161,6 @@ def test_cem_through_the_facade_is_deterministic(hazard):
     np.testing.assert_array_equal(first.xi, again.xi)
     assert first.method == 'cem' and first.batch == 20 and first.iterations == 10
     assert np.isnan(first.compile_time_s) and plan_result_to_json(first)['compile_time_s'] is None
-
-
-@pytest.mark.slow
-def test_bench_plan_keys():
-    result = bench_plan('cem', batch=20, repeats=1,
-                        config=PlannerConfig(cem_iterations=5))
-    assert set(result) == {'plan_cem20_ms', 'plan_cem20_compile_s', 'plan_cem20_min_tipover_deg',
-                           'plan_cem20_iterations'}
-    assert result['plan_cem20_ms'] > 0.0 and result['plan_cem20_compile_s'] > 0.0
 
 
 def test_config_from_mapping():

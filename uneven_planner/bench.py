@@ -100,7 +100,12 @@ def bench_plans(repeats: int = 5) -> dict:
 
 
 def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
-    """All figures of DESIGN.md's ``bench`` plus the machine they were measured on."""
+    """All figures of DESIGN.md's ``bench`` plus the machine they were measured on.
+
+    The pose figures without a model in their key are the default model's (``wheel3``); the
+    others follow as ``pose_100_<model>_ms``, ``pose_10000_<model>_ms`` and
+    ``pose_vjp_100_<model>_ms``.
+    """
     result = {
         'machine': {'platform': platform.platform(), 'python': platform.python_version(),
                     'cpu_count': os.cpu_count(), 'jax': jax.__version__,
@@ -113,5 +118,11 @@ def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
     result['terrain_fit_compile_s'] = fit['terrain_fit_compile_ms'] / 1e3
     result['terrain_fit_points'] = fit['terrain_fit_points']
     result.update(bench_pose(repeats))
+    # The other contact models' headline figures, as pose_100_<model>_ms etc.
+    for model in pose_model.MODELS:
+        if model != pose_model.DEFAULT_MODEL:
+            figures = bench_pose(repeats, model=model)
+            for key in ('pose_100_ms', 'pose_10000_ms', 'pose_vjp_100_ms'):
+                result[f'{key[:-3]}_{model}_ms'] = figures[key]
     result.update(bench_plans(plan_repeats))
     return result

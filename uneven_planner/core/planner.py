@@ -26,7 +26,7 @@ starts (one, the default since, gave the same margins on 32 of 36 pairs); a GD p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 import math
 import time
 from typing import Any, Mapping, Optional, Union
@@ -36,13 +36,12 @@ import jax.numpy as jnp
 import numpy as np
 from uneven_planner.core import costs
 from uneven_planner.core import pose as pose_model
-from uneven_planner.core.patch import footprint_reach
 from uneven_planner.core.planner_cem import CEMPlanner, CEMSettings
 from uneven_planner.core.planner_gd import GDSettings, GradientPlanner
 from uneven_planner.core.planning_problem import PlanningError, PlanningProblem
 from uneven_planner.core.projection import Projector
 from uneven_planner.core.terrain import FourierTerrain, PATCH_RADIUS
-from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES, fit_ridge
+from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES
 from uneven_planner.core.trajectory import make_basis
 from uneven_planner.core.vehicle import Vehicle
 
@@ -441,59 +440,3 @@ def plan_result_to_json(result: PlanResult) -> dict[str, Any]:
                   'stability': float(result.stability_cost),
                   'total': float(result.total_cost)},
     }
-
-
-def bench_terrain() -> FourierTerrain:
-    """Benchmark patch around (0, 0): a steep hill between (-3.5, 0) and (3.5, 0), fitted.
-
-    A Gaussian hill (0.75 m high, sigma 1.4 m: 18 deg at its steepest) on gentle undulations,
-    fitted over the 7 m disc like a robot's patch.
-    """
-    offsets = np.arange(-7.0, 7.0 + 1e-9, 0.1)
-    gx, gy = (g.ravel() for g in np.meshgrid(offsets, offsets))
-    sigma = 1.4
-    z = (0.75 * np.exp(-((gx - 0.2) ** 2 + (gy + 0.1) ** 2) / (2 * sigma ** 2))
-         + 0.15 * np.sin(0.5 * gx + 0.3) * np.cos(0.4 * gy))
-    inside = np.hypot(gx, gy) <= 7.0
-    return fit_ridge(np.column_stack([gx, gy, z])[inside], (0.0, 0.0))
-
-
-def bench_problem(vehicle: Vehicle = Vehicle()) -> PlanningProblem:
-    """The benchmark query: (-3.5, 0) at rest to (3.5, 0) in the box of the 7 m patch."""
-    half = (7.0 - footprint_reach(vehicle)) / math.sqrt(2.0)
-    return PlanningProblem((-3.5, 0.0), (0.0, 0.0), (0.0, 0.0), (3.5, 0.0), (-half, -half),
-                           (half, half))
-
-
-def bench_plan(method: str = 'gd', batch: int = 100, repeats: int = 5,
-               config: Optional[PlannerConfig] = None, terrain: Optional[FourierTerrain] = None,
-               problem: Optional[PlanningProblem] = None,
-               vehicle: Vehicle = Vehicle()) -> dict[str, float]:
-    """Median plan time after compilation (ms) and the compile time (s) of one method.
-
-    Keys are named ``plan_gd_*`` for GD and ``plan_cem<batch>_*`` for CEM: ``_ms`` (median of
-    ``repeats`` calls of ``Planner.plan`` on a FourierTerrain, grid build included),
-    ``_compile_s`` (``warmup``), ``_min_tipover_deg`` and ``_iterations`` of the last plan.
-    """
-    config = replace(config or PlannerConfig(), method=method, batch=batch)
-    terrain = bench_terrain() if terrain is None else terrain
-    problem = bench_problem(vehicle) if problem is None else problem
-    planner = Planner(config, vehicle)
-    compile_s = planner.warmup(terrain.num_frequencies)
-    results = [planner.plan(terrain, problem) for _ in range(repeats)]
-    name = 'gd' if method == 'gd' else f'cem{batch}'
-    return {f'plan_{name}_ms': 1e3 * float(np.median([r.solve_time_s for r in results])),
-            f'plan_{name}_compile_s': compile_s,
-            f'plan_{name}_min_tipover_deg': results[-1].min_tipover_angle_deg,
-            f'plan_{name}_iterations': results[-1].iterations}
-
-
-def bench_planners(repeats: int = 5, config: Optional[PlannerConfig] = None,
-                   terrain: Optional[FourierTerrain] = None,
-                   problem: Optional[PlanningProblem] = None) -> dict[str, float]:
-    """``bench_plan`` of GD, CEM-100 and CEM-20 on one terrain and query, merged."""
-    terrain = bench_terrain() if terrain is None else terrain
-    merged: dict[str, float] = {}
-    for method, batch in (('gd', 100), ('cem', 100), ('cem', 20)):
-        merged.update(bench_plan(method, batch, repeats, config, terrain, problem))
-    return merged
