@@ -265,8 +265,8 @@ def _goal_unreachable(h):
     return _goal(h, (CONE[0] + 0.5, CONE[1]))
 
 
-@case('PointCloud2 is_bigendian set on little-endian data', 'points',
-      'undetectable by the parser: byte-swapped coordinates (observed, not asserted)')
+@case('PointCloud2 is_bigendian set on little-endian data', 'points', 'dropped (implausible)',
+      'clouds_dropped')
 def _wrong_endian_flag(h):
     msg = h.cloud_msg()
     msg.is_bigendian = True

@@ -187,7 +187,7 @@ def test_garbage_only_raises_cloud_error(fields, point_step, row_step, width, he
         out = decode_xyz(fields, point_step, row_step, width, height, big, data)
     except CloudError as error:
         assert error.kind in {'empty', 'missing_field', 'bad_datatype', 'bad_layout',
-                              'bad_size', 'too_large', 'no_finite'}
+                              'bad_size', 'too_large', 'no_finite', 'implausible'}
     else:
         assert out.ndim == 2 and out.shape[1] == 3 and np.all(np.isfinite(out))
 
@@ -195,13 +195,15 @@ def test_garbage_only_raises_cloud_error(fields, point_step, row_step, width, he
 @settings(max_examples=200, deadline=None)
 @given(width=st.integers(1, 20), datatype=st.sampled_from([7, 8]), big=st.booleans(),
        data=st.data())
-def test_right_sized_garbage_decodes_or_reports_no_finite(width, datatype, big, data):
+def test_right_sized_garbage_decodes_or_is_rejected(width, datatype, big, data):
+    """Random bytes: plausible finite points, or no finite / mostly implausible points."""
     fields = _xyz_fields(datatype)
     step = 3 * np.dtype(CODES[datatype]).itemsize
     payload = data.draw(st.binary(min_size=width * step, max_size=width * step))
     try:
         out = _decode(fields, payload, step, width, big=big)
     except CloudError as error:
-        assert error.kind == 'no_finite'
+        assert error.kind in ('no_finite', 'implausible')
     else:
         assert 1 <= out.shape[0] <= width and np.all(np.isfinite(out))
+        assert np.all(np.abs(out) <= cloud_codec.MAX_COORDINATE)

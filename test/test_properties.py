@@ -1,8 +1,8 @@
 """Property tests the codec and terrain-file suites lack: NaN masks, limits, save/load, lookups.
 
 test_nav_cloud_codec.py already covers random layouts and garbage; test_terrain_file.py random
-valid grids and corrupt files. Here: which rows survive a non-finite mask (and in which
-order), encode/decode of arbitrary floats, the max_points boundary, and save_terrain ->
+valid grids and corrupt files. Here: which rows survive the non-finite and implausible masks
+(and in which order), encode/decode of arbitrary floats, a wrong is_bigendian flag, the max_points boundary, and save_terrain ->
 load_terrain -> height_at (exact at cell centres, bounded by the neighbouring cells between).
 """
 
@@ -31,12 +31,23 @@ def test_non_finite_rows_are_dropped_in_order(rows, datatype, big, pad):
         cloud[axis] = xyz[:, i]
     fields = [CloudField(axis, i * size, datatype) for i, axis in enumerate('xyz')]
     stored = np.column_stack([cloud[axis].astype(float) for axis in 'xyz'])
-    keep = np.all(np.isfinite(stored), axis=1)
-    args = (fields, step, step * len(rows), len(rows), 1, big, cloud.tobytes())
-    if not keep.any():
+    _assert_decodes_to_plausible_rows(stored, (fields, step, step * len(rows), len(rows), 1,
+                                               big, cloud.tobytes()))
+
+
+def _assert_decodes_to_plausible_rows(stored, args):
+    """decode_xyz(*args) keeps the finite, plausible rows of ``stored`` in order, or says why not.
+
+    Plausible: every coordinate 0 or between 1e-12 and 1e8 m in magnitude; a cloud whose
+    finite rows are mostly implausible is rejected as byte-swapped.
+    """
+    finite = np.all(np.isfinite(stored), axis=1)
+    size = np.abs(np.where(np.isfinite(stored), stored, 0.0))
+    keep = finite & np.all((size <= 1e8) & ((size >= 1e-12) | (size == 0.0)), axis=1)
+    if not finite.any() or 2 * keep.sum() < finite.sum():
         with pytest.raises(CloudError) as info:
             decode_xyz(*args)
-        assert info.value.kind == 'no_finite'
+        assert info.value.kind == ('no_finite' if not finite.any() else 'implausible')
     else:
         np.testing.assert_array_equal(decode_xyz(*args), stored[keep])
 
@@ -47,13 +58,24 @@ def test_non_finite_rows_are_dropped_in_order(rows, datatype, big, pad):
 def test_encode_decode_keeps_every_finite_float32_row(rows):
     xyz = np.array(rows, dtype=np.float32)
     fields, step, row_step, data = encode_xyz(xyz)
-    keep = np.all(np.isfinite(xyz), axis=1)
-    try:
-        out = decode_xyz(fields, step, row_step, len(rows), 1, False, data)
-    except CloudError as error:
-        assert error.kind == 'no_finite' and not keep.any()
-    else:
-        np.testing.assert_array_equal(out, xyz[keep].astype(np.float64))
+    _assert_decodes_to_plausible_rows(xyz.astype(np.float64),
+                                      (fields, step, row_step, len(rows), 1, False, data))
+
+
+@settings(max_examples=100, deadline=None)
+@given(st.lists(st.tuples(*[st.floats(-100.0, 100.0, width=32)] * 3), min_size=8, max_size=50),
+       st.sampled_from(['f4', 'f8']))
+def test_a_wrong_is_bigendian_flag_is_rejected(rows, kind):
+    """Sensor-like coordinates (|v| >= 1 cm) written little-endian, flagged big-endian."""
+    xyz = np.array(rows, dtype=np.float64)
+    xyz = np.where(np.abs(xyz) < 0.01, 0.5, xyz)
+    step = 3 * np.dtype(kind).itemsize
+    fields = [CloudField(axis, i * step // 3, 7 if kind == 'f4' else 8)
+              for i, axis in enumerate('xyz')]
+    data = xyz.astype('<' + kind).tobytes()
+    with pytest.raises(CloudError) as info:
+        decode_xyz(fields, step, step * len(rows), len(rows), 1, True, data)
+    assert info.value.kind == 'implausible'
 
 
 @given(width=st.integers(1, 50), height=st.integers(1, 4))

@@ -30,6 +30,11 @@ _DTYPE_CODES = {
 _SIZES = {code: int(np.dtype(char).itemsize) for code, char in _DTYPE_CODES.items()}
 
 DEFAULT_MAX_POINTS = 500_000
+# Coordinates a sensor or a map frame can hold, in metres (zero aside): beyond the Earth's
+# diameter or below a picometre a value is byte-swapped data, e.g. little-endian floats
+# under a wrong is_bigendian flag (their exponents then land anywhere in the float range).
+MAX_COORDINATE = 1e8
+MIN_COORDINATE = 1e-12
 
 
 class CloudError(ValueError):
@@ -109,7 +114,10 @@ def decode_xyz(fields: Sequence[Any], point_step: int, row_step: int, width: int
     ``data`` is any buffer (bytes, bytearray, memoryview, ``array.array('B')``). Padding
     inside a point and at the end of a row is skipped; extra fields (intensity, ring, ...) are
     ignored; rows with a NaN or infinite coordinate are dropped (organised clouds mark missing
-    returns that way). Raises :class:`CloudError` when the message cannot be decoded.
+    returns that way), and so are rows with a coordinate beyond ``MAX_COORDINATE`` or below
+    ``MIN_COORDINATE`` in magnitude; if those are most of the finite rows the cloud is
+    byte-swapped data and rejected (kind 'implausible'). Raises :class:`CloudError` when the
+    message cannot be decoded.
     """
     point_step = _as_int(point_step, 'point_step')
     row_step = _as_int(row_step, 'row_step')
@@ -150,12 +158,22 @@ def decode_xyz(fields: Sequence[Any], point_step: int, row_step: int, width: int
         cloud = np.ascontiguousarray(rows[:, :width * point_step]).view(dtype).reshape(-1)
     columns = [cloud[axis] for axis in 'xyz']  # strided views into the buffer, no copy
     finite = np.isfinite(columns[0]) & np.isfinite(columns[1]) & np.isfinite(columns[2])
-    count = int(np.count_nonzero(finite))
-    if count == 0:
+    finite_count = int(np.count_nonzero(finite))
+    if finite_count == 0:
         raise CloudError('no_finite', f'all {finite.size} points are NaN or infinite')
+    keep = finite
+    for column in columns:
+        size = np.abs(column.astype(np.float64))
+        keep = keep & (size <= MAX_COORDINATE) & ((size >= MIN_COORDINATE) | (size == 0.0))
+    count = int(np.count_nonzero(keep))
+    if 2 * count < finite_count:
+        raise CloudError(
+            'implausible', f'{finite_count - count} of {finite_count} finite points have a '
+            f'coordinate beyond {MAX_COORDINATE:g} m or below {MIN_COORDINATE:g} m: byte-swapped '
+            f'data (is the is_bigendian flag right?)')
     xyz = np.empty((count, 3))
     for i, column in enumerate(columns):  # column by column: masking (N, 3) rows is slower
-        xyz[:, i] = column if count == finite.size else column[finite]
+        xyz[:, i] = column if count == keep.size else column[keep]
     return xyz
 
 
