@@ -2,8 +2,9 @@
 
 test_nav_cloud_codec.py already covers random layouts and garbage; test_terrain_file.py random
 valid grids and corrupt files. Here: which rows survive the non-finite and implausible masks
-(and in which order), encode/decode of arbitrary floats, a wrong is_bigendian flag, the max_points boundary, and save_terrain ->
-load_terrain -> height_at (exact at cell centres, bounded by the neighbouring cells between).
+(and in which order), encode/decode of arbitrary floats, a wrong is_bigendian flag, the
+max_points boundary, and save_terrain -> load_terrain -> height_at (exact at cell centres,
+bounded by the neighbouring cells between).
 """
 
 from hypothesis import given, HealthCheck, settings, strategies as st
