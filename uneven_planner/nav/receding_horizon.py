@@ -64,6 +64,7 @@ from uneven_planner.core.terrain import FourierTerrain, height_and_gradient
 from uneven_planner.core.terrain_fit import fit_ridge
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.local_map import RollingMap
+from uneven_planner.nav.odometry import OdomState
 from uneven_planner.nav.stats import percentiles
 from uneven_planner.nav.tracking import TrackingController
 from uneven_planner.nav.transforms import Extrinsics
@@ -809,17 +810,20 @@ def warm_up(planner: PlannerLike, vehicle: Vehicle = Vehicle(),
     patch); raises RuntimeError if a cycle does not plan, since then neither would the robot.
     """
     rh = RecedingHorizonPlanner(planner, vehicle, config, tracking)
-    spacing = config.map_cell_size
-    axis = np.arange(-config.map_keep_radius, config.map_keep_radius + 1e-9, spacing)
-    gx, gy = np.meshgrid(axis, axis)
-    ground = np.column_stack([gx.ravel(), gy.ravel(),
-                              0.1 * np.sin(0.5 * gx.ravel()) * np.cos(0.4 * gy.ravel())])
+
+    def ground_height(x: Any, y: Any) -> Any:
+        return 0.1 * np.sin(0.5 * x) * np.cos(0.4 * y)
+
+    axis = np.arange(-config.map_keep_radius, config.map_keep_radius + 1e-9,
+                     config.map_cell_size)
+    gx, gy = (g.ravel() for g in np.meshgrid(axis, axis))
+    ground = np.column_stack([gx, gy, ground_height(gx, gy)])
 
     def arrive(x: float, y: float, vx: float, vy: float, stamp: float) -> None:
-        height = 0.1 * math.sin(0.5 * x) * math.cos(0.4 * y)
-        rh.on_odom(_RestState(x, y, height + vehicle.base_link_height, 0.0, 0.0,
-                              math.atan2(vy, vx) if math.hypot(vx, vy) > 1e-3 else 0.0,
-                              vx, vy), stamp)
+        yaw = math.atan2(vy, vx) if math.hypot(vx, vy) > 1e-3 else 0.0
+        z = float(ground_height(x, y)) + vehicle.base_link_height
+        rh.on_odom(OdomState(x=x, y=y, z=z, roll=0.0, pitch=0.0, yaw=yaw, vx=vx, vy=vy,
+                             yaw_rate=0.0, stamp=stamp), stamp)
         rh.on_cloud(ground, stamp)
 
     def planned(now: float) -> CycleReport:
@@ -843,17 +847,3 @@ def warm_up(planner: PlannerLike, vehicle: Vehicle = Vehicle(),
     planned(later)
     rh.set_goal((pos[0] + 2.0, pos[1]), later)
     return planned(later)
-
-
-@dataclass(frozen=True)
-class _RestState:
-    """An odometry state of :func:`warm_up` (the fields of :class:`OdomLike`)."""
-
-    x: float
-    y: float
-    z: float
-    roll: float
-    pitch: float
-    yaw: float
-    vx: float
-    vy: float

@@ -9,7 +9,6 @@ itself a ``ValueError``), which a node logs and drops.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 import math
 from typing import Optional, Sequence
 
@@ -20,6 +19,7 @@ import numpy as np
 from sensor_msgs.msg import PointCloud2, PointField
 
 from uneven_planner.nav.cloud_codec import CloudError, decode_xyz, DEFAULT_MAX_POINTS, encode_xyz
+from uneven_planner.nav.odometry import OdomState
 from uneven_planner.nav.transforms import matrix_to_rpy, quat_to_matrix, rpy_to_quat
 
 __all__ = [
@@ -68,37 +68,6 @@ def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time) -> PointCloud2:
     msg.is_dense = bool(np.all(np.isfinite(points)))
     msg.data = data  # bytes: the fast path (a list or memoryview takes 100x longer)
     return msg
-
-
-@dataclass(frozen=True)
-class OdomState:
-    """An Odometry message as plain numbers: the base pose in the odom frame and its velocity.
-
-    Attributes
-    ----------
-    x, y, z
-        base origin in the odom frame, metres.
-    roll, pitch, yaw
-        radians, R = Rz(yaw) Ry(pitch) Rx(roll).
-    vx, vy
-        velocity of the base origin along the odom frame's x and y axes (not the body's), m/s.
-    yaw_rate
-        d(yaw)/dt, rad/s, from the body angular velocity (the gyro's z rate on level ground).
-    stamp
-        header time, seconds.
-
-    """
-
-    x: float
-    y: float
-    z: float
-    roll: float
-    pitch: float
-    yaw: float
-    vx: float
-    vy: float
-    yaw_rate: float
-    stamp: float
 
 
 def _finite(values: Sequence[float], what: str) -> np.ndarray:

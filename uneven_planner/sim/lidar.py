@@ -114,8 +114,6 @@ class Lidar:
               heights: tuple[float, float]) -> tuple[np.ndarray, np.ndarray]:
         """Per ray, the distances (near, far) between which it lies within ``heights``."""
         low, high = heights
-        near = np.full(dir_z.shape, self.min_range)
-        far = np.full(dir_z.shape, self.max_range)
         with np.errstate(divide='ignore', invalid='ignore'):
             t_low, t_high = (low - origin_z) / dir_z, (high - origin_z) / dir_z
         level = dir_z == 0.0
@@ -123,7 +121,7 @@ class Lidar:
         exit_ = np.where(level, np.inf, np.maximum(t_low, t_high))
         if not low <= origin_z <= high:
             exit_ = np.where(level, -np.inf, exit_)  # a level ray above or below: no hit
-        return np.maximum(near, entry), np.minimum(far, exit_)
+        return np.maximum(self.min_range, entry), np.minimum(self.max_range, exit_)
 
 
 def _height_span(world: HuskyWorld, margin: float = 0.01) -> tuple[float, float]:
