@@ -1,10 +1,17 @@
-# planner_node: receding-horizon planner on uneven terrain. Every parameter is read-only (set at
-# start) and has a default, so the node also runs with no arguments.
+# planner_node: receding-horizon planner on uneven terrain. Every parameter has a default, so
+# the node also runs with no arguments. Under "/**" the file applies in any namespace (Clearpath
+# runs nodes under /a200_xxxx) and to any node name; keys that are no parameter of planner_node
+# are reported in its log at start-up.
 # Run: planner_node --ros-args --params-file config/planner.yaml [-p NAME:=VALUE ...]
-# With the simulator add -p use_sim_time:=true (all stamps are then sim time).
+# With the simulator (or a bag played with --clock) add -p use_sim_time:=true.
+# Parameters marked * in `planner_node --help` change on a running node
+# (ros2 param set /planner_node NAME VALUE); the others are read-only after start-up.
 # Doubles must be written as doubles (7.0, not 7): ROS 2 parameters are strictly typed.
-planner_node:
+/**:
   ros__parameters:
+    # --- lifecycle -----------------------------------------------------------------------
+    autostart: true                 # configure + activate at start; false: wait for a manager
+
     # --- frames and topics ---------------------------------------------------------------
     odom_frame_id: odom             # world frame: plan, markers and the map are in it
     base_frame_id: base_link        # robot frame; goals in it are relative to the robot
@@ -12,7 +19,7 @@ planner_node:
     lidar_xyz: [0.0, 0.0, 0.495]    # LiDAR origin in base_link, m (tf2 is used where present)
     lidar_rpy: [0.0, 0.0, 0.0]      # LiDAR orientation in base_link, rad, R = Rz Ry Rx
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
-    control_rate_hz: 25.0           # cmd_vel rate, steady clock (20 at least)
+    control_rate_hz: 25.0           # cmd_vel rate while a goal is active, steady clock (>= 20)
     replan_period_s: 1.0            # ROS-time s between cycles (check inputs, re-plan if due)
     map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
     cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time

@@ -1,9 +1,10 @@
 """Bring up the PyBullet Husky sim and the planner, parameters from the package's YAML files.
 
     ros2 launch uneven_planner uneven_planner.launch.py [terrain_file:=FILE]
-        [sim_params:=FILE] [planner_params:=FILE]
+        [sim_params:=FILE] [planner_params:=FILE] [use_sim_time:=true|false]
 
-The sim runs on the wall clock and publishes ``/clock``; the planner runs on sim time.
+The sim steps on the wall clock and publishes ``/clock``; both nodes run with use_sim_time
+(default true), so every stamp, and the planner's clock, is sim time.
 """
 
 import os
@@ -23,11 +24,13 @@ def generate_launch_description() -> LaunchDescription:
     config = os.path.join(get_package_share_directory(PACKAGE), 'config')
     sim_params = LaunchConfiguration('sim_params')
     terrain_file = LaunchConfiguration('terrain_file')
+    sim_time = {'use_sim_time': LaunchConfiguration('use_sim_time')}
     no_terrain_override = EqualsSubstitution(terrain_file, '')
 
     def sim_node(condition, overrides):
         return Node(package=PACKAGE, executable='husky_sim_node', name='husky_sim_node',
-                    output='screen', parameters=[sim_params] + overrides, condition=condition)
+                    output='screen', parameters=[sim_params, sim_time] + overrides,
+                    condition=condition)
 
     return LaunchDescription([
         DeclareLaunchArgument('sim_params', default_value=os.path.join(config, 'sim.yaml'),
@@ -35,11 +38,13 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument('planner_params',
                               default_value=os.path.join(config, 'planner.yaml'),
                               description='planner_node parameter file'),
+        DeclareLaunchArgument('use_sim_time', default_value='true',
+                              description='both nodes follow /clock (the sim publishes it)'),
         DeclareLaunchArgument('terrain_file', default_value='',
                               description='terrain .npz for the sim; empty: the one in '
                                           'sim_params (itself empty: the bundled default)'),
         sim_node(IfCondition(no_terrain_override), []),
         sim_node(UnlessCondition(no_terrain_override), [{'terrain_file': terrain_file}]),
         Node(package=PACKAGE, executable='planner_node', name='planner_node', output='screen',
-             parameters=[LaunchConfiguration('planner_params'), {'use_sim_time': True}]),
+             parameters=[LaunchConfiguration('planner_params'), sim_time]),
     ])

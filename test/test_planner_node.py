@@ -2,7 +2,9 @@
 
 The test process plays the robot: it publishes odometry (integrating the commanded cmd_vel
 kinematically) and point clouds sampled from a generated terrain, first in the LiDAR frame
-(with non-trivial extrinsics given to the node as parameters), then in the odom frame.
+(with non-trivial extrinsics given to the node as parameters), then in the odom frame. Later
+tests re-send and move the goal while driving, change parameters at run time, stop the robot
+through ~/stop (topic and service) and end the node with SIGTERM.
 """
 
 import math
@@ -18,7 +20,10 @@ from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 import numpy as np
 import pytest
+from rcl_interfaces.srv import SetParameters
 from sensor_msgs.msg import PointCloud2, PointField
+from std_msgs.msg import Empty
+from std_srvs.srv import Trigger
 
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
@@ -61,6 +66,10 @@ class Harness:
         self.markers = []
         self.node.create_subscription(MarkerArray, '/planner_node/markers', self.markers.append,
                                       10)
+        self.stop_pub = self.node.create_publisher(Empty, '/planner_node/stop', 10)
+        self.stop_client = self.node.create_client(Trigger, '/planner_node/stop')
+        self.param_client = self.node.create_client(SetParameters,
+                                                    '/planner_node/set_parameters')
         self.x, self.y, self.yaw = START
         self.v = self.omega = 0.0
         self.cloud_frame = 'lidar_link'
@@ -127,6 +136,25 @@ class Harness:
             if until is not None and until():
                 return True
         return until is None
+
+    def call(self, client, request, seconds=10.0):
+        """Call a service while playing the robot; return the response."""
+        assert client.wait_for_service(timeout_sec=seconds)
+        future = client.call_async(request)
+        assert self.spin(seconds, until=future.done)
+        return future.result()
+
+    def set_parameters(self, **values):
+        """Set parameters of the node (dots written as __); return the SetParametersResults."""
+        from rclpy.parameter import Parameter
+        request = SetParameters.Request(parameters=[
+            Parameter(name.replace('__', '.'), value=value).to_parameter_msg()
+            for name, value in values.items()])
+        return self.call(self.param_client, request).results
+
+    def moving(self):
+        return (self.diags and self.diags[-1]['status'] == 'ok'
+                and any(abs(m.linear.x) > 0.02 for _, m in self.cmds[-5:]))
 
     def close(self):
         self.executor.shutdown()
@@ -302,10 +330,84 @@ def test_goal_in_the_base_frame_is_relative_to_the_robot(harness):
 
 
 @pytest.mark.slow
-def test_sigint_exits_cleanly(harness):
-    os.killpg(harness.proc.pid, signal.SIGINT)
-    assert harness.proc.wait(timeout=20) == 0, harness.log.read_text()[-3000:]
-    assert 'replans, latency p50' in harness.log.read_text()
+def test_a_resent_or_moved_goal_replans_without_stopping(harness):
+    h = harness
+    h.send_goal(GOAL)
+    assert h.spin(30.0, until=h.moving), h.diags[-1]
+    first = len(h.cmds)
+    replans = int(h.diags[-1]['replans'])
+    for goal in (GOAL, GOAL, (GOAL[0], GOAL[1] + 0.4), (GOAL[0], GOAL[1] + 0.4)):
+        h.send_goal(goal)
+        h.spin(1.0)
+    commands = [m for _, m in h.cmds[first:]]
+    assert len(commands) > 60
+    assert not any(m.linear.x == 0.0 and m.angular.z == 0.0 for m in commands)
+    assert int(h.diags[-1]['replans']) > replans  # the moved goal was planned to
+    assert h.diags[-1]['goal'] == f'{GOAL[0]:.2f},{GOAL[1] + 0.4:.2f}'
+
+
+@pytest.mark.slow
+def test_parameters_change_at_run_time_and_read_only_ones_refuse(harness):
+    h = harness
+    assert h.spin(20.0, until=h.moving), h.diags[-1]
+    result, = h.set_parameters(tracking__v_max=0.15)
+    assert result.successful, result.reason
+    h.spin(1.0)
+    start = len(h.cmds)
+    h.spin(2.0)
+    speeds = [abs(m.linear.x) for _, m in h.cmds[start:]]
+    assert speeds and max(speeds) <= 0.15 + 1e-9 and max(speeds) > 0.02
+    assert 'parameters applied: tracking.v_max = 0.15' in h.log.read_text()
+    result, = h.set_parameters(patch_radius=5.0)
+    assert not result.successful and 'read-only' in result.reason
+    result, = h.set_parameters(min_tipover_deg=-1.0)
+    assert not result.successful and 'out of range' in result.reason
+    results = h.set_parameters(tracking__a_max=0.5, tracking__v_max=1.0)
+    assert all(r.successful for r in results), results
+
+
+def _silent_after(h, wall):
+    return [m for t, m in h.cmds if t > wall]
+
+
+@pytest.mark.slow
+def test_stop_topic_and_service_halt_clear_and_go_silent(harness):
+    h = harness
+    for stop in ('topic', 'service'):
+        h.send_goal(GOAL)
+        assert h.spin(30.0, until=h.moving), h.diags[-1]
+        plans, marker_msgs = len(h.plans), len(h.markers)
+        if stop == 'topic':
+            h.stop_pub.publish(Empty())
+            assert h.spin(2.0, until=lambda: h.diags[-1]['goal'] == 'none')
+        else:
+            response = h.call(h.stop_client, Trigger.Request())
+            assert response.success, response.message
+        h.spin(0.3)
+        last = h.cmds[-1][1]
+        assert (last.linear.x, last.angular.z) == (0.0, 0.0)
+        quiet = time.monotonic()
+        h.spin(1.5)
+        assert _silent_after(h, quiet) == [], 'idle: no cmd_vel after one zero'
+        assert any(len(p.poses) == 0 for p in h.plans[plans:]), 'an empty plan clears RViz'
+        assert any(m.action == m.DELETEALL for a in h.markers[marker_msgs:] for m in a.markers)
+        assert h.diags[-1]['status'] == 'no_goal'
+
+
+@pytest.mark.slow
+def test_sigterm_stops_the_robot_and_exits_cleanly(harness):
+    h = harness
+    h.send_goal(GOAL)
+    assert h.spin(30.0, until=h.moving), h.diags[-1]
+    plans = len(h.plans)
+    os.killpg(h.proc.pid, signal.SIGTERM)
+    assert h.spin(20.0, until=lambda: h.proc.poll() is not None)
+    h.spin(0.5)
+    assert h.proc.wait(timeout=5) == 0, h.log.read_text()[-3000:]
+    last = h.cmds[-1][1]
+    assert (last.linear.x, last.angular.z) == (0.0, 0.0), 'zero on the way out'
+    assert any(len(p.poses) == 0 for p in h.plans[plans:])
+    assert 'replans, latency p50' in h.log.read_text()
 
 
 def test_help_and_bad_arguments():
@@ -317,6 +419,13 @@ def test_help_and_bad_arguments():
     done = subprocess.run(module + ['--bogus'], cwd=root, capture_output=True, text=True,
                           timeout=120)
     assert done.returncode == 2 and 'unknown arguments' in done.stderr
+    for value, words in (('pose_model:=bogus', 'pose_model must be one of paper, reduced'),
+                         ('map_reduce:=median', 'map_reduce must be one of mean, max')):
+        done = subprocess.run(module + ['--ros-args', '-p', value], cwd=root, timeout=120,
+                              capture_output=True, text=True,
+                              env=dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 200))))
+        assert done.returncode == 1 and words in done.stderr, done.stderr
+        assert 'Traceback' not in done.stderr + done.stdout
 
 
 def _flatten(tree, prefix=''):
@@ -328,10 +437,10 @@ def _flatten(tree, prefix=''):
 
 
 def test_planner_yaml_lists_every_parameter_with_its_type():
-    from uneven_planner.ros.planner_node import PARAMETERS, PLANNER_PARAMETERS
+    from uneven_planner.ros.planner_params import PARAMETERS, PLANNER_PARAMETERS, unknown_names
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     with open(os.path.join(root, 'config', 'planner.yaml')) as stream:
-        values = dict(_flatten(yaml.safe_load(stream)['planner_node']['ros__parameters']))
+        values = dict(_flatten(yaml.safe_load(stream)['/**']['ros__parameters']))
     declared = {spec.name: spec.default for spec in PARAMETERS}
     assert set(values) == set(declared)
     for name, default in declared.items():
@@ -340,3 +449,10 @@ def test_planner_yaml_lists_every_parameter_with_its_type():
             assert [type(v) for v in values[name]] == [type(v) for v in default], name
     for spec in PLANNER_PARAMETERS:  # the optimiser's tuning lives in PlannerConfig
         assert values[spec.name] == spec.default, f'update {spec.name} in planner.yaml'
+    with open(os.path.join(root, 'config', 'husky_a200.yaml')) as stream:
+        a200 = dict(_flatten(yaml.safe_load(stream)['/**']['ros__parameters']))
+    assert unknown_names(a200) == []
+    for name, value in a200.items():
+        assert type(value) is type(declared[name]), name
+    assert a200['vehicle.wheel_radius'] == 0.1651 and a200['vehicle.half_width'] == 0.2775
+    assert unknown_names(['tracking.vmax', 'use_sim_time', 'goal_tolerance']) == ['tracking.vmax']

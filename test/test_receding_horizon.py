@@ -381,10 +381,10 @@ def test_lead_follows_recent_replan_latencies(terrain_grid):
 def test_a_plan_to_a_local_goal_is_kept_until_its_end_nears(terrain_grid):
     rh, robot, planner = started(terrain_grid)
     rh.set_goal((9.0, 0.0), 10.0)
-    first = rh.cycle(10.0)
-    assert first.planned and not first.is_final
+    first = rh.cycle(10.0)  # from the first plan's reference: it starts 0.3 s later
+    assert first.planned and not first.is_final and first.start_time == pytest.approx(10.3)
     now, count = 10.0, len(planner.problems)
-    while now < 19.9:
+    while now < 20.1:
         v, omega, _ = rh.command(now)
         robot.step(v, omega, 0.05)
         now += 0.05
@@ -418,11 +418,22 @@ def test_reached_latches_until_a_new_goal(terrain_grid):
     assert rh.cycle(11.0).status.reason == 'reached'
     rh.on_odom(replace(robot.state(), x=3.0), 11.1)
     assert rh.command(11.1)[2].reason == 'reached'
-    rh.set_goal((4.0, 0.0), 11.1)  # the same goal again changes nothing
-    assert rh.command(11.1)[2].reason == 'reached'
-    rh.set_goal((0.0, 0.0), 11.1)
+    rh.set_goal((4.0, 0.0), 11.1)  # the reached goal sent again: the robot goes back to it
     rh.on_cloud(grid_cloud(terrain_grid, (3.0, 0.0)), 11.1)
     assert rh.cycle(11.1).planned and rh.command(11.2)[2].reason == 'ok'
+    rh.set_goal((0.0, 0.0), 11.2)
+    assert rh.cycle(11.2).planned and rh.command(11.3)[2].reason == 'ok'
+
+
+def test_a_moved_goal_replans_from_the_reference_without_stopping(terrain_grid):
+    rh, robot, planner = started(terrain_grid)
+    assert rh.command(10.5)[2].reason == 'ok'
+    rh.on_odom(robot.state(), 11.0)
+    rh.set_goal((4.0, 0.5), 11.0)
+    assert rh.command(11.0)[2].reason == 'ok'  # still driving the old plan
+    report = rh.cycle(11.0)
+    assert report.planned and report.start_time > 11.0  # from the reference, ahead
+    assert planner.problems[-1].goal_pos == (4.0, 0.5)
 
 
 def test_goal_change_during_planning_discards_the_plan(terrain_grid):
@@ -437,8 +448,9 @@ def test_goal_change_during_planning_discards_the_plan(terrain_grid):
     rh.on_odom(robot.state(), 11.0)
     rh.set_goal((3.0, 2.0), 11.0)
     report = rh.cycle(11.0)
-    assert not report.planned and report.status.reason == 'planning'
-    assert rh.command(11.0)[:2] == (0.0, 0.0)
+    assert not report.planned
+    rh.planner = planner
+    assert rh.cycle(11.0).planned and planner.problems[-1].goal_pos == (-3.0, 0.0)
 
 
 def test_pose_history_and_sensor_transform():

@@ -410,6 +410,8 @@ class RecedingHorizonPlanner:
         self._goal: Optional[np.ndarray] = None
         self._goal_stamp = -math.inf
         self._reached = False
+        self._goal_moved = False
+        self._no_goal_message = 'no goal received yet'
         self._cloud_stamp = -math.inf
         self._clouds_since_fit = 0
         self._terrain: Optional[FourierTerrain] = None
@@ -453,25 +455,68 @@ class RecedingHorizonPlanner:
             self.history.add(state, stamp)
 
     def set_goal(self, xy: Sequence[float], stamp: float) -> bool:
-        """Set the goal (odom x, y); return False for a re-sent current goal (kept as is)."""
+        """Set the goal (odom x, y); return False for a re-sent current goal (kept as is).
+
+        A moved goal keeps the current plan: the next cycle re-plans from its reference, so
+        a goal re-published while driving causes no stop. A reached goal sent again counts
+        as new (the robot returns to it if it has left the tolerance).
+        """
         goal = np.asarray(xy, dtype=float).reshape(-1)[:2]
         if goal.shape != (2,) or not np.all(np.isfinite(goal)):
             raise ValueError(f'goal must be two finite numbers, got {xy!r}')
         with self._lock:
-            if self._goal is not None and np.hypot(*(goal - self._goal)) < _SAME_GOAL:
+            if self._goal is not None and np.hypot(*(goal - self._goal)) < _SAME_GOAL \
+                    and not self._reached:
                 return False
             self._goal = goal
             self._goal_stamp = float(stamp)
+            self._goal_moved = True
+            if self._reached or (self._reference is None and self._pending is None):
+                self._stop(Status('planning', 'new goal: waiting for a plan'))
             self._reached = False
-            self._stop(Status('planning', 'new goal: waiting for a plan'))
             return True
 
-    def clear_goal(self) -> None:
-        """Forget the goal: the robot stops."""
+    def clear_goal(self, message: str = 'no goal received yet') -> None:
+        """Forget the goal: the robot stops; ``message`` is the 'no_goal' status's text."""
         with self._lock:
             self._goal = None
             self._reached = False
+            self._no_goal_message = message
             self._stop(Status('planning', 'no goal'))
+
+    def reset(self, message: str) -> None:
+        """Forget the map, the fit, the odometry and every stamp (a clock jump); keep the goal.
+
+        After the clock jumps back (a restarted simulator, a looped bag) or data stamped far
+        in the future, the held stamps would make new scans look older than old ones.
+        """
+        with self._lock:
+            self.map.clear()
+            self.history = PoseHistory()
+            self._odom = None
+            self._odom_stamp = -math.inf
+            self._accel = np.zeros(2)
+            self._cloud_stamp = -math.inf
+            self._clouds_since_fit = 0
+            self._terrain = None
+            self._fit_center = None
+            self._stop(Status('planning', message))
+
+    def reconfigure(self, config: RecedingHorizonConfig,
+                    tracking: Mapping[str, float], planner: Optional[PlannerLike] = None
+                    ) -> None:
+        """Take new settings (run-time parameters); the map's own settings must not change."""
+        tracking = dict(tracking)
+        tracking.setdefault('goal_tolerance', config.goal_tolerance)
+        TrackingController(**tracking)  # validates before anything changes
+        with self._lock:
+            self.config = config
+            self._tracking = tracking
+            for name, value in tracking.items():
+                setattr(self._controller, name, float(value))
+            if planner is not None:
+                self.planner = planner
+                self._warm = None
 
     def halt(self, status: Status) -> None:
         """Stop the robot and drop the plan; the next good cycle resumes."""
@@ -509,7 +554,7 @@ class RecedingHorizonPlanner:
             return Status('stale_odom', f'odometry is stamped {-age:.2f} s in the future: '
                           'a clock mismatch (use_sim_time?)')
         if self._goal is None:
-            return Status('no_goal', 'no goal received yet')
+            return Status('no_goal', self._no_goal_message)
         distance = float(np.hypot(self._goal[0] - self._odom.x, self._goal[1] - self._odom.y))
         if self._reached or distance <= cfg.goal_tolerance:
             if not self._reached:
@@ -661,8 +706,10 @@ class RecedingHorizonPlanner:
                              self._odom_stamp)
             coverage = CoverageGrid(self.map.points(robot, cfg.patch_radius), robot,
                                     cfg.patch_radius, cfg.coverage_cell)
+            goal_moved, self._goal_moved = self._goal_moved, False
             return None, {
                 'odom': odom, 'robot': robot, 'goal': self._goal.copy(),
+                'goal_moved': goal_moved,
                 'reference': self._pending or self._reference, 'warm': self._warm,
                 'epoch': self._epoch, 'coverage': coverage, 'map_cells': len(self.map)}
 
@@ -678,8 +725,8 @@ class RecedingHorizonPlanner:
             return self._report(CycleReport(now, gate, map_cells=snap['map_cells']))
         coverage, robot, reference = snap['coverage'], snap['robot'], snap['reference']
         base = {'map_cells': snap['map_cells'], 'coverage': coverage.patch_fraction}
-        if reference is not None and np.hypot(*(reference.state_at(now)[0] - robot)) \
-                <= cfg.max_tracking_error:
+        if reference is not None and not snap['goal_moved'] \
+                and np.hypot(*(reference.state_at(now)[0] - robot)) <= cfg.max_tracking_error:
             remaining = reference.start_time + reference.t[-1] - now
             if reference.final or remaining > cfg.replan_remaining_s:
                 target = 'the goal' if reference.final else 'a local goal'
@@ -731,7 +778,7 @@ class RecedingHorizonPlanner:
                           final=is_final)
         with self._lock:
             self._record(latency)
-            if self._epoch != snap['epoch']:
+            if self._epoch != snap['epoch'] or self._goal_moved:  # stopped, or a newer goal
                 return self._report(CycleReport(now, self._plan_status, latency_s=latency,
                                                 **base))
             self._pending = plan

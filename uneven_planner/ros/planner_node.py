@@ -1,374 +1,174 @@
-"""planner_node: the rclpy shell around the receding-horizon planner.
+"""planner_node: the managed (lifecycle) rclpy shell around the receding-horizon planner.
 
-Subscribes ``points`` (sensor_msgs/PointCloud2, sensor-data QoS), ``odom`` (nav_msgs/Odometry)
-and ``goal_pose`` (geometry_msgs/PoseStamped); publishes ``plan`` (nav_msgs/Path in the odom
-frame, 6-DoF poses with the predicted z, roll and pitch), ``cmd_vel`` (geometry_msgs/Twist, or
-TwistStamped with ``twist_stamped``), ``~/markers`` (visualization_msgs/MarkerArray: the fitted
-patch coloured by height, the predicted wheel contacts coloured by tip-over margin, the local
-goal) and ``diagnostics`` (diagnostic_msgs/DiagnosticArray).
+Subscribes ``points`` (sensor_msgs/PointCloud2, sensor-data QoS), ``odom`` (nav_msgs/Odometry),
+``goal_pose`` (geometry_msgs/PoseStamped) and ``~/stop`` (std_msgs/Empty; the std_srvs/Trigger
+service ``~/stop`` does the same); publishes ``plan`` (nav_msgs/Path in the odom frame, 6-DoF
+poses with the predicted z, roll and pitch), ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped
+with ``twist_stamped``), ``~/markers`` (:mod:`uneven_planner.ros.markers`) and ``diagnostics``
+(:mod:`uneven_planner.ros.diagnostics`). Parameters: :mod:`uneven_planner.ros.planner_params`.
+
+Lifecycle: configure reads the parameters, builds the planner and compiles every JAX function
+(``receding_horizon.warm_up``, from the persistent cache when it holds them); activate starts
+the planning thread, the subscriptions act and the publishers publish; deactivate drops the
+goal, commands zero once, clears the plan and markers and then publishes no cmd_vel; cleanup
+destroys what configure made; shutdown (also on SIGINT / SIGTERM) stops as deactivate does.
+``autostart`` (default true) configures and activates at start-up; a failed configure then
+ends the process with a one-line error. With ``autostart:=false`` it waits for
+``/planner_node/change_state`` (Nav2's lifecycle manager).
+
+Stops: cmd_vel comes at ``control_rate_hz`` while a goal is active (zero while it is unsafe to
+move, as a heartbeat for twist_mux and the base's timeout); with no goal (never sent, reached,
+stopped) one zero, then silence. An exception in any callback or the planning thread is logged
+with its traceback, commands zero at once and the node lives on (the next good cycle resumes).
+
+Time: ROS time (sim time under ``use_sim_time``). The clock jumping back (a restarted
+simulator, a looped bag) or a cloud stamped beyond ``cloud_timeout_s`` ahead clears the map
+and every stamp (logged). Odometry on another clock than the node's (sim against wall time)
+is said once, with what to set, in the log and the diagnostics.
+
+Goals: a moved or re-sent goal re-plans from the current reference without stopping; a reached
+goal sent again is driven to again; the goal's orientation is ignored (the plan ends at rest
+at the goal's position). Goals in the base or LiDAR frame are taken relative to the robot
+when they arrive; goals in another frame (``map``) are looked up in tf2 every planning cycle,
+so they follow the map -> odom correction (a full ROS install; the PyPI wheels have no tf2,
+and such goals are dropped there).
 
 Threads: the executor (SingleThreadedExecutor, main thread) runs the subscriptions and three
-timers on the steady clock (so commands keep coming when sim time stalls): ``cmd_vel`` at
-``control_rate_hz``, the map update at ``map_update_rate_hz`` (the newest cloud only: a cloud
-callback replaces any unprocessed one, so nothing queues) and diagnostics. One planning
-thread compiles the JAX functions at start-up (``receding_horizon.warm_up`` runs every kind
-of replan once on synthetic ground, so nothing compiles after 'planner ready'), then re-plans
-every ``replan_period_s`` of ROS time; a long solve therefore delays neither commands nor
-the map. The logic is in :mod:`uneven_planner.nav.receding_horizon`; this module parses,
-transforms and publishes.
-
-Clouds in a frame other than the odom frame are mapped into it with tf2 where it is
-importable (a full ROS install), else with the odometry pose nearest to the cloud's stamp and
-the ``lidar_xyz`` / ``lidar_rpy`` extrinsics (for ``lidar_frame_id``; identity for
-``base_frame_id``). Malformed messages are logged (the first of each kind, then at most every
-10 s) and dropped.
+timers on the steady clock (so commands keep coming when sim time stalls): ``cmd_vel``, the
+map update (the newest cloud only) and diagnostics; the planning thread re-plans every
+``replan_period_s`` of ROS time and applies parameter changes before a cycle.
 """
 
 from __future__ import annotations
 
-from dataclasses import fields, MISSING
+import functools
 import math
-from pathlib import Path
 import signal
 import sys
 import threading
 import time
 import traceback
-from typing import Any, Optional, Sequence
+from typing import Any, Callable, Optional
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PoseStamped, Twist, TwistStamped
-import jax
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
+from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.executors import SingleThreadedExecutor
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
-from std_msgs.msg import ColorRGBA
-from uneven_planner.core.planner import Planner, PlannerConfig
-from uneven_planner.core.terrain import height
-from uneven_planner.core.vehicle import Vehicle
+from std_msgs.msg import Empty
+from std_srvs.srv import Trigger
+from uneven_planner.core.planner import Planner
 from uneven_planner.nav.cloud_codec import CloudError
 from uneven_planner.nav.receding_horizon import base_extrinsics, CycleReport
-from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
-from uneven_planner.nav.receding_horizon import Status, warm_up
+from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner, Status, warm_up
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
+from uneven_planner.ros import diagnostics, markers
 from uneven_planner.ros.conversions import cloud_to_xyz, make_twist, make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
-from uneven_planner.ros.params import ParamSpec
-from visualization_msgs.msg import Marker, MarkerArray
+from uneven_planner.ros.planner_params import build_settings, NODE_NAME, PARAMETERS
+from uneven_planner.ros.planner_params import PLANNER_NAMES, Settings, SPECS, unknown_names
+from uneven_planner.ros.planner_params import usage
+from uneven_planner.ros.startup import clock_mismatch, configure_jax_cache
+from uneven_planner.ros.startup import seconds_since_process_start
+from visualization_msgs.msg import MarkerArray
 
 try:  # a full ROS 2 install has tf2; the PyPI wheels do not
     import tf2_ros
 except ImportError:
     tf2_ros = None
 
-NODE_NAME = 'planner_node'
 LOG_REPEAT_S = 10.0  # a repeated kind of bad input is logged at most this often
 PLANNING_POLL_S = 0.05  # wall seconds between checks whether a planning cycle is due
-DEFAULT_CACHE_DIR = Path('~/.cache/uneven_planner/jax')
-_OK_REASONS = ('ok', 'reached', 'no_goal')
-_ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error')
-
-
-NODE_PARAMETERS = (
-    ParamSpec('odom_frame_id', 'odom', 'world frame: plans, markers and clouds are in it'),
-    ParamSpec('base_frame_id', 'base_link', 'robot frame (odometry child frame)'),
-    ParamSpec('lidar_frame_id', 'lidar_link', 'frame of clouds that lidar_xyz / lidar_rpy '
-              'map into base_link'),
-    ParamSpec('lidar_xyz', [0.0, 0.0, 0.495], 'LiDAR origin in base_link [x, y, z], m'),
-    ParamSpec('lidar_rpy', [0.0, 0.0, 0.0],
-              'LiDAR orientation in base_link [roll, pitch, yaw], rad, R = Rz Ry Rx'),
-    ParamSpec('twist_stamped', False,
-              'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'),
-    ParamSpec('control_rate_hz', 25.0, 'cmd_vel rate (steady clock)', 20.0, 200.0),
-    ParamSpec('replan_period_s', 1.0, 'ROS-time seconds between planning cycles (each checks '
-              'the inputs and re-plans when due)', 0.1, 60.0),
-    ParamSpec('map_update_rate_hz', 10.0, 'how often the newest cloud is added to the map '
-              '(older unprocessed ones are dropped)', 0.5, 100.0),
-    ParamSpec('cloud_pose_max_gap_s', 0.1, 'largest time between a sensor-frame cloud and '
-              'the odometry used to transform it', 0.001, 5.0),
-    ParamSpec('max_cloud_points', 500000, 'larger clouds are dropped', 1000, 10000000),
-    ParamSpec('publish_markers', True, 'publish ~/markers (patch, contacts, local goal)'),
-    ParamSpec('marker_spacing', 0.25, 'grid step of the patch marker, m', 0.05, 2.0),
-    ParamSpec('diagnostics_period_s', 1.0, 'seconds between diagnostics (steady clock; '
-              'plus one on every status change)', 0.1, 60.0),
-    ParamSpec('jax_cache_dir', '', 'JAX persistent compilation cache; empty: '
-              '~/.cache/uneven_planner/jax, "none": no cache'),
-)
-
-RECEDING_DESCRIPTIONS = {
-    'patch_radius': ('radius of the terrain patch fitted around the robot, m', 2.0, 30.0),
-    'num_frequencies': ('Fourier frequencies N of the terrain model', 10, 1000),
-    'patch_margin': ('clearance of the planning box from the patch edge (>= the footprint '
-                     'reach), m', 0.0, 5.0),
-    'map_cell_size': ('rolling map cell edge, m', 0.02, 1.0),
-    'map_keep_radius': ('map cells farther than this from the robot are forgotten, m',
-                        1.0, 200.0),
-    'map_reduce': ('height of a scan in a cell: mean or max', None, None),
-    'footprint_points': ('add the ground under the robot (from odometry) to the map',
-                         None, None),
-    'coverage_cell': ('coarse cell edge on which coverage is measured, m', 0.05, 5.0),
-    'min_patch_coverage': ('observed fraction of the patch needed to plan', 0.0, 1.0),
-    'goal_check_radius': ('disc around a local goal that must be observed, m', 0.05, 10.0),
-    'min_goal_coverage': ('observed fraction of that disc', 0.0, 1.0),
-    'min_progress': ('a local goal must be this much closer to the goal than the start, m',
-                     0.01, 5.0),
-    'max_goal_slope_deg': ('steepest fitted slope accepted at a (local) goal, deg',
-                           0.0, 60.0),
-    'odom_timeout_s': ('older odometry stops the robot, s', 0.01, 60.0),
-    'cloud_timeout_s': ('with no cloud stamped this recently the robot stops, s',
-                        0.05, 600.0),
-    'goal_tolerance': ('the goal is reached within this distance, m', 0.01, 10.0),
-    'min_tipover_deg': ('smallest accepted force-angle margin ahead, deg', 0.0, 90.0),
-    'max_residual_m': ('largest accepted four-wheel contact residual ahead, m', 1e-4, 10.0),
-    'safety_horizon_s': ('how far ahead a plan is checked, s', 0.1, 600.0),
-    'replan_lead_s': ('a new plan starts this long after its cycle began (~ the replan '
-                      'latency), s', 0.0, 10.0),
-    'replan_remaining_s': ('a plan to a local goal is kept until this much of it remains '
-                           '(above the horizon: re-plan every cycle), s', 0.0, 1000.0),
-    'max_tracking_error': ('farther from the reference, re-plan from odometry, m',
-                           0.01, 100.0),
-    'refit_distance': ('re-use the terrain fit within this distance when no cloud came, m',
-                       0.0, 10.0),
-    'accel_time_constant_s': ('low-pass time constant of the acceleration estimate, s',
-                              0.001, 10.0),
-    'max_start_accel': ('the acceleration estimate is clipped to this, m/s^2', 0.0, 20.0),
-}
-
-TRACKING_PARAMETERS = (
-    ParamSpec('tracking.v_max', 1.0, 'largest commanded speed, m/s', 0.01, 10.0),
-    ParamSpec('tracking.omega_max', 1.5, 'largest commanded yaw rate, rad/s', 0.01, 10.0),
-    ParamSpec('tracking.a_max', 1.0, 'largest change of speed, m/s^2', 0.01, 20.0),
-    ParamSpec('tracking.alpha_max', 3.0, 'largest change of yaw rate, rad/s^2', 0.01, 50.0),
-    ParamSpec('tracking.k_x', 1.0, 'along-track gain, 1/s', 0.0, 50.0),
-    ParamSpec('tracking.k_y', 4.0, 'cross-track gain, 1/m^2', 0.0, 100.0),
-    ParamSpec('tracking.k_yaw', 4.0, 'heading gain (scaled by speed), 1/m', 0.0, 100.0),
-    ParamSpec('tracking.k_heading', 1.0, 'speed-independent heading gain, 1/s', 0.0, 50.0),
-    ParamSpec('tracking.k_approach', 1.5, 'turn gain towards the end point after the '
-              'reference, 1/s', 0.0, 50.0),
-    ParamSpec('tracking.approach_speed', 0.3, 'speed bound after the reference, m/s',
-              0.01, 5.0),
-    ParamSpec('tracking.max_dt', 0.5, 'time step cap of the acceleration limits, s',
-              0.01, 5.0),
-)
-
-VEHICLE_DESCRIPTIONS = {
-    'half_length': 'wheel centres at x = +-half_length in base_link, m',
-    'half_width': 'wheel centres at y = +-half_width in base_link, m',
-    'wheel_radius': 'wheel radius, m',
-    'wheel_center_z': 'wheel centres above the base_link origin, m',
-    'base_link_height': 'base_link above the contact plane at rest, m',
-    'mass': 'vehicle mass, kg',
-    'com': 'centre of mass in base_link [x, y, z], m',
-}
-
-
-def _ros_value(value: Any) -> Any:
-    """Return a dataclass default as a ROS parameter value (tuples become lists)."""
-    if isinstance(value, tuple):
-        return [float(v) if isinstance(v, (int, float)) else v for v in value]
-    return value
-
-
-def _field_default(field: Any) -> Any:
-    """Return a dataclass field's default value."""
-    if field.default is not MISSING:
-        return field.default
-    return field.default_factory()
-
-
-def _dataclass_specs(prefix: str, cls: type, descriptions: dict) -> tuple[ParamSpec, ...]:
-    """Return ParamSpecs for the fields of a dataclass that ROS can hold, under ``prefix``."""
-    specs = []
-    for field in fields(cls):
-        default = _ros_value(_field_default(field))
-        if default is None:
-            continue  # a ROS parameter needs a type; None means "the class decides"
-        described = descriptions.get(field.name)
-        if isinstance(described, tuple):
-            text, low, high = described
-        else:
-            text, low, high = described or f'{cls.__name__}.{field.name}', None, None
-        specs.append(ParamSpec(prefix + field.name, default, text, low, high))
-    return tuple(specs)
-
-
-PLANNER_DESCRIPTIONS = {
-    'method': 'optimiser: gd (projected gradient descent, the paper) or cem (baseline)',
-    'iterations': ('gd: most outer iterations', 1, 10000),
-    'learning_rate': ('gd: initial Adam step, m of control-point motion', 1e-6, 100.0),
-    'momentum': ('gd: Adam b1', 0.0, 0.999),
-    'batch': ('cem: samples per iteration (paper: 100 and 20)', 2, 100000),
-    'elite_fraction': ('cem: elite share', 0.001, 1.0),
-    'cem_iterations': ('cem: iterations', 1, 10000),
-    'cem_init_std': ('cem: initial sigma, m', 1e-6, 100.0),
-    'seed': ('cem: PRNG seed', 0, 2 ** 31 - 1),
-    'w_theta': ('weight evening out the four tip-over margins (paper: 0.05, 0.2)', 0.0, 1e6),
-    'epsilon': ('tip-over margin below which the stability cost rises, rad', 0.0, 3.2),
-    'w_stability': ('weight of the stability cost against the kinematic one', 0.0, 1e9),
-    'w_acc': ('weight of the acceleration term of the kinematic cost', 0.0, 1e9),
-    'w_curv': ('weight of the squared-curvature term of the kinematic cost', 0.0, 1e9),
-    'use_stability': 'optimise the stability cost (false: kinematic cost only)',
-    'pose_model': 'pose predictor: paper | reduced | wheel | wheel3',
-    'warm_iterations': ('gd: Gauss-Newton iterations from the previous poses', 1, 100),
-    'detours': 'gd: lateral offsets (m) of the candidate starts besides the straight path',
-    'starts': ('gd: candidate starts that descend side by side', 1, 64),
-    'num_steps': ('trajectory samples K (paper: 100)', 11, 10000),
-    'dt': ('seconds between samples (paper: 0.2)', 0.001, 10.0),
-    'order': ('polynomial degree per axis (paper: 10)', 5, 30),
-    'rtol': ('gd: relative cost change of the stopping rule', 1e-12, 1.0),
-    'xtol': ('gd: coefficient step of the stopping rule, m', 1e-9, 10.0),
-    'float32_grid': 'tabulate the fitted terrain in float32 for the pose solver',
-}
-PLANNER_PARAMETERS = _dataclass_specs('', PlannerConfig, PLANNER_DESCRIPTIONS)
-RECEDING_PARAMETERS = _dataclass_specs('', RecedingHorizonConfig, RECEDING_DESCRIPTIONS)
-VEHICLE_PARAMETERS = _dataclass_specs('vehicle.', Vehicle, VEHICLE_DESCRIPTIONS)
-PARAMETERS = (NODE_PARAMETERS + RECEDING_PARAMETERS + TRACKING_PARAMETERS
-              + VEHICLE_PARAMETERS + PLANNER_PARAMETERS)
+CLOCK_JUMP_BACK_S = 0.5  # ROS time going back more than this is a jump (restart, bag loop)
+GOAL_FOLLOW_M = 0.05  # a world-frame goal that moves this much in odom is re-planned to
+JOIN_S = 5.0  # longest wait for the planning thread to finish its cycle
+FLUSH_S = 0.2  # let the last zero command leave before the node is destroyed
+SUCCESS = TransitionCallbackReturn.SUCCESS
+FAILURE = TransitionCallbackReturn.FAILURE
 
 
 class PlannerNodeError(ValueError):
     """A parameter the node cannot start with; ``str()`` is a one-line message."""
 
 
-def usage() -> str:
-    """Return the ``--help`` text, parameters and defaults included."""
-    lines = [
-        f'usage: {NODE_NAME} [--help] [--ros-args --params-file config/planner.yaml '
-        '[-p NAME:=VALUE ...]]',
-        '',
-        'Receding-horizon planner on uneven terrain (bi-level trajectory optimisation).',
-        'Subscribes points (sensor_msgs/PointCloud2, sensor-data QoS), odom (nav_msgs/Odometry)',
-        'and goal_pose (geometry_msgs/PoseStamped); publishes plan (nav_msgs/Path), cmd_vel',
-        '(geometry_msgs/Twist, TwistStamped with twist_stamped:=true), ~/markers',
-        '(visualization_msgs/MarkerArray) and diagnostics (diagnostic_msgs/DiagnosticArray).',
-        "Logs 'planner ready' once the JAX functions are compiled; run with",
-        'use_sim_time:=true against a simulator publishing /clock.',
-        '',
-        'parameters (default):',
-    ]
-    for spec in PARAMETERS:
-        lines.append(f'  {spec.name} ({spec.default!r}): {spec.description}')
-    return '\n'.join(lines)
+def _guarded(where: str) -> Callable:
+    """Wrap a callback: an exception is logged with its traceback and stops the robot."""
+    def decorate(method: Callable) -> Callable:
+        @functools.wraps(method)
+        def wrapper(self: 'PlannerNode', *args: Any) -> Any:
+            try:
+                return method(self, *args)
+            except Exception as error:  # noqa: B902 - the node must survive any callback bug
+                self._on_exception(where, error)
+        return wrapper
+    return decorate
 
 
-def _triple(value: Sequence[float], name: str) -> tuple[float, float, float]:
-    """Return three finite floats, else PlannerNodeError naming the parameter."""
-    values = tuple(float(v) for v in value)
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise PlannerNodeError(f'{name} must be three finite numbers, got {list(value)}')
-    return values
-
-
-def configure_jax_cache(setting: str) -> Optional[Path]:
-    """Enable JAX's persistent compilation cache (every program); return its directory.
-
-    ``setting`` '' uses ~/.cache/uneven_planner/jax, 'none' disables the cache.
-    """
-    if setting.strip().lower() == 'none':
-        return None
-    directory = Path(setting or DEFAULT_CACHE_DIR).expanduser()
-    directory.mkdir(parents=True, exist_ok=True)
-    jax.config.update('jax_compilation_cache_dir', str(directory))
-    jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.0)
-    jax.config.update('jax_persistent_cache_min_entry_size_bytes', -1)
-    return directory
-
-
-def _ramp(value: float) -> ColorRGBA:
-    """Return a blue-green-red colour for a value in [0, 1]."""
-    value = min(max(value, 0.0), 1.0)
-    return ColorRGBA(r=float(min(1.0, 2.0 * value)), g=float(1.0 - abs(2.0 * value - 1.0)),
-                     b=float(min(1.0, 2.0 * (1.0 - value))), a=1.0)
-
-
-def _margin_colour(margin_deg: float, limit_deg: float) -> ColorRGBA:
-    """Return red at or below ``limit_deg``, green from three times it, yellow between."""
-    span = max(2.0 * limit_deg, 1.0)
-    value = min(max((margin_deg - limit_deg) / span, 0.0), 1.0)
-    return ColorRGBA(r=float(min(1.0, 2.0 * (1.0 - value))), g=float(min(1.0, 2.0 * value)),
-                     b=0.0, a=1.0)
-
-
-class PlannerNode(Node):
+class PlannerNode(LifecycleNode):
     """Feeds the receding-horizon planner from topics and publishes its plans and commands."""
 
-    def __init__(self, **kwargs: Any) -> None:
-        """Declare parameters and create the planner, the topics and the timers.
+    def __init__(self, stop: Optional[threading.Event] = None, **kwargs: Any) -> None:
+        """Declare the parameters (the lifecycle's configure builds everything else).
+
+        ``stop`` set (by a signal handler) interrupts a configure that is compiling.
 
         Raises:
-            PlannerNodeError: for parameters the node cannot start with.
+            PlannerNodeError: for a parameter value of the wrong type or out of range.
         """
         super().__init__(NODE_NAME, **kwargs)
-        self._started_wall = time.monotonic()
-        p = self._declare_parameters()
-        self._p = p
-        self._cache_dir = configure_jax_cache(p['jax_cache_dir'])
-        try:
-            self._lidar = Extrinsics(_triple(p['lidar_xyz'], 'lidar_xyz'),
-                                     _triple(p['lidar_rpy'], 'lidar_rpy'))
-            receding = RecedingHorizonConfig(**{
-                spec.name: p[spec.name] for spec in RECEDING_PARAMETERS})
-            vehicle_values = {spec.name.split('.', 1)[1]: p[spec.name]
-                              for spec in VEHICLE_PARAMETERS}
-            vehicle = Vehicle.from_mapping(vehicle_values)
-            planner_config = PlannerConfig.from_mapping({
-                spec.name: p[spec.name] for spec in PLANNER_PARAMETERS})
-        except (TypeError, ValueError) as error:
-            raise PlannerNodeError(str(error)) from None
-        tracking = {spec.name.split('.', 1)[1]: p[spec.name] for spec in TRACKING_PARAMETERS}
-        self.planner = Planner(planner_config, vehicle)
-        self._tracking = tracking
-        self.rh = RecedingHorizonPlanner(self.planner, vehicle, receding, tracking)
-        self._ready = threading.Event()
-        self._stop = threading.Event()
+        self._constructed_s = seconds_since_process_start()
+        self._stop_requested = stop or threading.Event()
+        self._values = self._declare_parameters()
+        unknown = unknown_names(self._parameter_overrides)
+        if unknown:
+            self.get_logger().warning(
+                f'ignoring unknown parameters (misspelled? see planner_node --help): '
+                f'{", ".join(unknown)}')
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.autostart = bool(self._values['autostart'])
         self.failed: Optional[str] = None
-        self._startup_s = math.nan
-        self._warmup_s = math.nan
+        self.finished = False
+        self.rh: Optional[RecedingHorizonPlanner] = None
+        self._settings: Optional[Settings] = None
+        self._p = self._values
+        self._pending: Optional[Settings] = None
+        self._pending_lock = threading.Lock()
+        self._entities: list[tuple[Callable, Any]] = []
+        self._active = False
+        self._thread: Optional[threading.Thread] = None
+        self._thread_stop = threading.Event()
+        self._logged: dict[str, float] = {}
+        self._counts = {'clouds': 0, 'clouds_superseded': 0, 'clouds_dropped': 0,
+                        'odom_dropped': 0, 'goals_dropped': 0, 'clock_jumps': 0,
+                        'callback_errors': 0}
         self._cloud_lock = threading.Lock()
         self._cloud_msg: Optional[PointCloud2] = None
-        self._counts = {'clouds': 0, 'clouds_superseded': 0, 'clouds_dropped': 0,
-                        'odom_dropped': 0, 'goals_dropped': 0}
-        self._logged: dict[str, float] = {}
-        self._status = Status('starting', 'compiling the planner')
+        self._status = Status('starting', 'unconfigured')
         self._odom_wall = -math.inf  # steady-clock time of the last valid odometry
+        self._idle_zero_sent = False
+        self._clock_problem: Optional[str] = None
+        self._goal_source: Optional[tuple[str, float, float]] = None  # a world-frame goal
         self._cmd_rate = RateMeter(window=5.0)
         self._next_diag = 0.0
-        self._last_plan_report: Optional[CycleReport] = None  # the last cycle that planned
+        self._last_plan_report: Optional[CycleReport] = None
+        self._warmup_s = math.nan
+        self._ready_s = math.nan
+        self._cache = 'off'
         self._tf_buffer = None
         if tf2_ros is not None:
             self._tf_buffer = tf2_ros.Buffer()
             self._tf_listener = tf2_ros.TransformListener(self._tf_buffer, self)
-
-        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self._plan_pub = self.create_publisher(PathMsg, 'plan', latched)
-        self._marker_pub = self.create_publisher(MarkerArray, '~/markers', latched)
-        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
-        twist_type = TwistStamped if p['twist_stamped'] else Twist
-        self._cmd_pub = self.create_publisher(twist_type, 'cmd_vel', 10)
-        self.create_subscription(PointCloud2, 'points', self._on_cloud, qos_profile_sensor_data)
-        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
-        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(1.0 / p['control_rate_hz'], self._on_control, clock=steady)
-        self.create_timer(1.0 / p['map_update_rate_hz'], self._ingest_cloud, clock=steady)
-        self.create_timer(min(0.1, p['diagnostics_period_s']), self._on_diagnostics,
-                          clock=steady)
-        self._thread = threading.Thread(target=self._planning_loop, name='planning',
-                                        daemon=True)
-
-    def start(self) -> None:
-        """Start the planning thread (compiles, then plans)."""
-        self._thread.start()
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return their values by name."""
@@ -386,11 +186,234 @@ class PlannerNode(Node):
             values[spec.name] = param.value
         return values
 
+    # ------------------------------------------------------------------ lifecycle
+
+    def start(self) -> bool:
+        """Configure and activate (``autostart``); return False on failure (see ``failed``)."""
+        return self.trigger_configure() == SUCCESS and self.trigger_activate() == SUCCESS
+
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Validate the parameters, build the planner, compile it, create the interfaces."""
+        try:
+            settings = build_settings(self._values)
+        except ValueError as error:
+            return self._refuse(f'configure failed: {error}')
+        try:
+            cache = configure_jax_cache(settings.values['jax_cache_dir'])
+            planner = Planner(settings.planner, settings.vehicle)
+            rh = RecedingHorizonPlanner(planner, settings.vehicle, settings.receding,
+                                        settings.tracking)
+            started = time.monotonic()
+            self._status = Status('starting', 'compiling the planner')
+            if not self._compile(planner, settings):
+                return self._refuse(self.failed or 'configure interrupted')
+            self._warmup_s = time.monotonic() - started
+            self.rh, self._settings, self._p = rh, settings, settings.values
+            self._create_interfaces(settings.values)
+        except Exception as error:  # noqa: B902 - a failed configure is reported, not raised
+            return self._refuse(f'configure failed: {type(error).__name__}: {error}\n'
+                                + traceback.format_exc())
+        self._status = Status('inactive', 'configured; waiting for activation')
+        self._cache = 'off' if cache is None else str(cache)
+        self.get_logger().info(f'configured: warm-up {self._warmup_s:.1f} s (JAX cache '
+                               f'{self._cache})')
+        self._publish_diagnostics()
+        return SUCCESS
+
+    def _compile(self, planner: Planner, settings: Settings) -> bool:
+        """Run the warm-up in a thread that a stop request abandons; False if it did not end."""
+        outcome: dict[str, Any] = {}
+
+        def work() -> None:
+            try:
+                report = warm_up(planner, settings.vehicle, settings.receding,
+                                 settings.tracking)
+                if settings.values['publish_markers']:
+                    markers.patch_heights(report.terrain, settings.receding.patch_radius,
+                                          settings.values['marker_spacing'])
+            except Exception as error:  # noqa: B902 - any failure here means no planner
+                outcome['error'] = (f'planner warm-up failed: {type(error).__name__}: '
+                                    f'{error}\n' + traceback.format_exc())
+
+        worker = threading.Thread(target=work, name='warm-up', daemon=True)
+        worker.start()
+        while worker.is_alive():
+            worker.join(0.1)
+            if self._stop_requested.is_set():
+                self.failed = 'configure interrupted by a stop request'
+                return False
+        if 'error' in outcome:
+            self.failed = outcome['error']
+            return False
+        return True
+
+    def _refuse(self, message: str) -> TransitionCallbackReturn:
+        """Log a failed transition and return FAILURE (the node stays where it was)."""
+        self.failed = message.split('\n', 1)[0]
+        self.get_logger().error(message)
+        return FAILURE
+
+    def _create_interfaces(self, p: dict) -> None:
+        """Create publishers, subscriptions, the stop service and the timers."""
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        twist_type = TwistStamped if p['twist_stamped'] else Twist
+        self._cmd_pub = self.create_lifecycle_publisher(twist_type, 'cmd_vel', 10)
+        self._plan_pub = self.create_lifecycle_publisher(PathMsg, 'plan', latched)
+        self._marker_pub = self.create_lifecycle_publisher(MarkerArray, '~/markers', latched)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        made = [
+            (self.destroy_lifecycle_publisher, self._cmd_pub),
+            (self.destroy_lifecycle_publisher, self._plan_pub),
+            (self.destroy_lifecycle_publisher, self._marker_pub),
+            (self.destroy_publisher, self._diag_pub),
+            (self.destroy_subscription, self.create_subscription(
+                PointCloud2, 'points', self._on_cloud, qos_profile_sensor_data)),
+            (self.destroy_subscription, self.create_subscription(
+                Odometry, 'odom', self._on_odom, qos_profile_sensor_data)),
+            (self.destroy_subscription, self.create_subscription(
+                PoseStamped, 'goal_pose', self._on_goal, 10)),
+            (self.destroy_subscription, self.create_subscription(
+                Empty, '~/stop', self._on_stop_topic, 10)),
+            (self.destroy_service, self.create_service(
+                Trigger, '~/stop', self._on_stop_service)),
+            (self.destroy_timer, self.create_timer(
+                1.0 / p['control_rate_hz'], self._on_control, clock=steady)),
+            (self.destroy_timer, self.create_timer(
+                1.0 / p['map_update_rate_hz'], self._ingest_cloud, clock=steady)),
+            (self.destroy_timer, self.create_timer(0.1, self._on_diagnostics, clock=steady)),
+        ]
+        self._entities = made
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Start planning: the subscriptions act and the publishers publish."""
+        result = super().on_activate(state)
+        if result != SUCCESS:
+            return result
+        self._idle_zero_sent = False
+        self._status = Status('no_goal', 'ready')
+        self._thread_stop.clear()
+        self._thread = threading.Thread(target=self._planning_loop, name='planning',
+                                        daemon=True)
+        self._thread.start()
+        self._active = True
+        self._ready_s = seconds_since_process_start()
+        self.get_logger().info(
+            f'planner ready: {self._ready_s:.1f} s after process start (imports and node '
+            f'{self._constructed_s:.1f} s, warm-up {self._warmup_s:.1f} s, JAX cache '
+            f'{self._cache})')
+        self._publish_diagnostics()
+        return SUCCESS
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop: drop the goal, command zero once, clear plan and markers, then silence."""
+        self._halt_outputs('deactivated: send a goal after activation')
+        self._status = Status('inactive', 'deactivated')
+        self._publish_diagnostics()
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Destroy what configure made; parameters stay declared."""
+        self._destroy_interfaces()
+        self._status = Status('starting', 'unconfigured')
+        return super().on_cleanup(state)
+
+    def on_shutdown(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Stop as deactivation does, log the run's summary and destroy the interfaces."""
+        if self._active:
+            self._halt_outputs('shutting down')
+            time.sleep(FLUSH_S)
+        if self.rh is not None:
+            self.get_logger().info(self.summary())
+        self._destroy_interfaces()
+        self.finished = True
+        return super().on_shutdown(state)
+
+    def on_error(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """A transition raised: stop, destroy the interfaces, return to unconfigured."""
+        if self._active:
+            self._halt_outputs('lifecycle error')
+        self._destroy_interfaces()
+        return SUCCESS
+
+    def _halt_outputs(self, message: str) -> None:
+        """End planning: stop the thread, drop the goal, zero once, clear plan and markers."""
+        self._active = False
+        self._stop_thread()
+        if self.rh is not None:
+            self.rh.clear_goal(message)
+        self._goal_source = None
+        self._publish_cmd(0.0, 0.0)
+        self._clear_plan()
+        self._idle_zero_sent = True
+
+    def _stop_thread(self) -> None:
+        """Ask the planning thread to end and wait for its cycle (at most JOIN_S)."""
+        self._thread_stop.set()
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(JOIN_S)
+        self._thread = None
+
+    def _destroy_interfaces(self) -> None:
+        """Destroy the publishers, subscriptions, service and timers; drop the planner."""
+        self._active = False
+        self._stop_thread()
+        for destroy, entity in self._entities:
+            destroy(entity)
+        self._entities = []
+        self.rh = None
+
+    def close(self) -> None:
+        """Shut down from whatever state the node is in (a signal, the end of main)."""
+        if self._state_machine.current_state[1] in ('unconfigured', 'inactive', 'active'):
+            self.trigger_shutdown()
+
+    # ------------------------------------------------------------------ parameters
+
+    def _on_set_parameters(self, params: list) -> SetParametersResult:
+        """Validate run-time changes as at start-up; the planning thread applies them."""
+        values = dict(self._values)
+        for param in params:
+            if param.name in SPECS:
+                values[param.name] = param.value
+        try:
+            settings = build_settings(values)
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self._values = values
+        if self.rh is not None:
+            with self._pending_lock:
+                self._pending = settings
+        return SetParametersResult(successful=True)
+
+    def _apply_pending_parameters(self) -> None:
+        """Apply validated parameter changes (planning thread, before a cycle)."""
+        with self._pending_lock:
+            settings, self._pending = self._pending, None
+        if settings is None:
+            return
+        old = self._settings
+        changed = sorted(name for name in SPECS if settings.values[name] != old.values[name])
+        planner = None
+        if PLANNER_NAMES.intersection(changed):
+            self.get_logger().info('new optimiser weights: compiling them (the robot keeps '
+                                   'its current plan meanwhile)')
+            planner = Planner(settings.planner, settings.vehicle)
+            warm_up(planner, settings.vehicle, settings.receding, settings.tracking)
+        self.rh.reconfigure(settings.receding, settings.tracking, planner)
+        self._settings, self._p = settings, settings.values
+        self.get_logger().info('parameters applied: ' + ', '.join(
+            f'{name} = {settings.values[name]!r}' for name in changed))
+
     # ------------------------------------------------------------------ helpers
 
     def _now(self) -> float:
         """Return the node's ROS time (sim time under use_sim_time) in seconds."""
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _stamp(self) -> Any:
+        """Return the node's time as a message stamp (0 before the first /clock)."""
+        return sec_to_stamp(max(self._now(), 0.0))
 
     def _warn(self, kind: str, message: str) -> None:
         """Log the first input problem of a kind, then at most every LOG_REPEAT_S."""
@@ -399,18 +422,59 @@ class PlannerNode(Node):
             self._logged[kind] = wall
             self.get_logger().warning(message)
 
+    def _on_exception(self, where: str, error: Exception) -> None:
+        """Log an unexpected exception with its traceback and stop the robot at once."""
+        self._counts['callback_errors'] += 1
+        wall = time.monotonic()
+        if wall - self._logged.get('exception ' + where, -math.inf) >= LOG_REPEAT_S:
+            self._logged['exception ' + where] = wall
+            self.get_logger().error(f'{where} failed; stopping the robot:\n'
+                                    + traceback.format_exc())
+        if self.rh is not None:
+            self.rh.halt(Status('planner_error', f'{where} failed: {type(error).__name__}: '
+                                f'{error}'))
+        if self._active:
+            self._publish_cmd(0.0, 0.0)
+
+    def _publish_cmd(self, v: float, omega: float) -> None:
+        """Publish one cmd_vel (Twist or TwistStamped)."""
+        if self._p['twist_stamped']:
+            self._cmd_pub.publish(make_twist_stamped(v, omega, self._p['base_frame_id'],
+                                                     self._stamp()))
+        else:
+            self._cmd_pub.publish(make_twist(v, omega))
+        self._cmd_rate.tick(time.monotonic())
+
+    def _clear_plan(self) -> None:
+        """Publish an empty Path and a DELETEALL marker (the robot has stopped)."""
+        frame, stamp = self._p['odom_frame_id'], self._stamp()
+        self._plan_pub.publish(path_msg(frame, stamp, np.zeros((0, 6))))
+        self._marker_pub.publish(markers.delete_all(frame, stamp))
+
+    def _clock_jumped(self, message: str) -> None:
+        """Clear the map and every stamp after a clock jump; say so."""
+        self._counts['clock_jumps'] += 1
+        self.rh.reset(message)
+        self._warn('clock_jump', message)
+
     # ------------------------------------------------------------------ subscriptions
 
+    @_guarded('cloud callback')
     def _on_cloud(self, msg: PointCloud2) -> None:
-        """Keep only the newest cloud; the planning thread processes it."""
+        """Keep only the newest cloud; the map timer processes it."""
+        if not self._active:
+            return
         with self._cloud_lock:
             if self._cloud_msg is not None:
                 self._counts['clouds_superseded'] += 1
             self._cloud_msg = msg
             self._counts['clouds'] += 1
 
+    @_guarded('odometry callback')
     def _on_odom(self, msg: Odometry) -> None:
-        """Pass valid odometry in the odom frame to the planner."""
+        """Pass valid odometry in the odom frame to the planner; check its clock."""
+        if not self._active:
+            return
         frame = msg.header.frame_id
         if frame not in ('', self._p['odom_frame_id']):
             self._counts['odom_dropped'] += 1
@@ -423,35 +487,98 @@ class PlannerNode(Node):
             self._counts['odom_dropped'] += 1
             self._warn('odom_malformed', f'dropped malformed odometry: {error}')
             return
+        problem = clock_mismatch(self._now(), state.stamp, self._p['odom_timeout_s'],
+                                 bool(self.get_parameter('use_sim_time').value))
+        if problem is not None and self._clock_problem is None:
+            self.get_logger().error(f'clock mismatch: {problem}')
+            self._next_diag = 0.0
+        elif problem is None and self._clock_problem is not None:
+            self.get_logger().info('odometry and this node now agree on the clock')
+        self._clock_problem = problem
         self.rh.on_odom(state, state.stamp)
         self._odom_wall = time.monotonic()
 
+    @_guarded('goal callback')
     def _on_goal(self, msg: PoseStamped) -> None:
-        """Take a goal in the odom frame (or base frame, or any frame tf2 knows)."""
+        """Take a goal in the odom frame, the robot's frames, or any frame tf2 knows."""
+        if not self._active:
+            return
         try:
             x, y = pose_stamped_to_xy(msg)
         except ValueError as error:
             self._counts['goals_dropped'] += 1
             self.get_logger().warning(f'dropped goal: {error}')
             return
-        frame = msg.header.frame_id
-        odom_frame = self._p['odom_frame_id']
-        if frame not in ('', odom_frame):
-            pose = self._frame_in_odom(frame, stamp_to_sec(msg.header.stamp), latest=True)
-            if pose is None:
-                self._counts['goals_dropped'] += 1
-                self.get_logger().warning(f'dropped goal in unknown frame {frame!r} (use '
-                                          f'{odom_frame!r} or {self._p["base_frame_id"]!r})')
-                return
-            x, y, _ = pose.apply(np.array([[x, y, 0.0]]))[0]
+        frame = msg.header.frame_id or self._p['odom_frame_id']
+        robot_frames = (self._p['odom_frame_id'], self._p['base_frame_id'],
+                        self._p['lidar_frame_id'])
+        xy = self._goal_in_odom(frame, x, y, stamp_to_sec(msg.header.stamp))
+        if xy is None:
+            self._counts['goals_dropped'] += 1
+            self.get_logger().warning(
+                f'dropped goal in unknown frame {frame!r} (use {self._p["odom_frame_id"]!r} '
+                f'or {self._p["base_frame_id"]!r}, or run with tf2)')
+            return
         try:
-            changed = self.rh.set_goal((x, y), stamp_to_sec(msg.header.stamp))
+            changed = self.rh.set_goal(xy, stamp_to_sec(msg.header.stamp))
         except ValueError as error:
             self._counts['goals_dropped'] += 1
             self.get_logger().warning(f'dropped goal: {error}')
             return
+        self._goal_source = None if frame in robot_frames else (frame, x, y)
+        self._idle_zero_sent = False
         if changed:
-            self.get_logger().info(f'goal ({x:.2f}, {y:.2f}) in {odom_frame}')
+            self.get_logger().info(f'goal ({xy[0]:.2f}, {xy[1]:.2f}) in '
+                                   f'{self._p["odom_frame_id"]} (sent in {frame})')
+
+    def _goal_in_odom(self, frame: str, x: float, y: float,
+                      stamp: float) -> Optional[tuple[float, float]]:
+        """Return a goal's odom x, y (the latest transform of ``frame``), or None."""
+        if frame == self._p['odom_frame_id']:
+            return x, y
+        pose = self._frame_in_odom(frame, stamp, latest=True)
+        if pose is None:
+            return None
+        gx, gy, _ = pose.apply(np.array([[x, y, 0.0]]))[0]
+        return float(gx), float(gy)
+
+    def _follow_goal_frame(self) -> None:
+        """Re-express a goal held in a world frame (``map``) with the newest transform."""
+        source = self._goal_source
+        if source is None:
+            return
+        xy, current = self._goal_in_odom(source[0], source[1], source[2], 0.0), self.rh.goal
+        if xy is not None and current is not None \
+                and math.hypot(xy[0] - current[0], xy[1] - current[1]) >= GOAL_FOLLOW_M:
+            self.rh.set_goal(xy, self._now())  # re-plans from the reference, no stop
+
+    @_guarded('stop callback')
+    def _on_stop_topic(self, msg: Empty) -> None:
+        """Stop at once and drop the goal (std_msgs/Empty on ~/stop)."""
+        self._stop_now('~/stop topic')
+
+    def _on_stop_service(self, request: Trigger.Request,
+                         response: Trigger.Response) -> Trigger.Response:
+        """Stop at once and drop the goal (std_srvs/Trigger ~/stop)."""
+        try:
+            response.success = self._stop_now('~/stop service')
+            response.message = 'stopped' if response.success else 'not active'
+        except Exception as error:  # noqa: B902 - a service must answer
+            self._on_exception('stop service', error)
+            response.success, response.message = False, f'{type(error).__name__}: {error}'
+        return response
+
+    def _stop_now(self, source: str) -> bool:
+        """Cancel the goal, command zero, clear plan and markers; False when not active."""
+        if not self._active:
+            return False
+        self.rh.clear_goal(f'stopped by {source}; send a goal to drive again')
+        self._goal_source = None
+        self._publish_cmd(0.0, 0.0)
+        self._idle_zero_sent = True
+        self._clear_plan()
+        self.get_logger().info(f'stopped by {source}: goal cancelled')
+        return True
 
     def _frame_in_odom(self, frame: str, stamp: float, latest: bool = False
                        ) -> Optional[Extrinsics]:
@@ -473,7 +600,7 @@ class PlannerNode(Node):
         if frame == self._p['base_frame_id']:
             mount = Extrinsics()
         elif frame == self._p['lidar_frame_id']:
-            mount = self._lidar
+            mount = self._settings.lidar
         else:
             return None
         base = self.rh.pose_at(None if latest else stamp, self._p['cloud_pose_max_gap_s'])
@@ -483,10 +610,11 @@ class PlannerNode(Node):
 
     # ------------------------------------------------------------------ timers
 
+    @_guarded('control timer')
     def _on_control(self) -> None:
-        """Publish cmd_vel: the controller's command, or zero with the reason."""
-        if not self._ready.is_set():
-            return  # nothing before 'planner ready': a supervisor takes cmd_vel as the signal
+        """Publish cmd_vel while a goal is active; with none, one zero and then silence."""
+        if not self._active:
+            return
         now = self._now()
         v, omega, status = self.rh.command(now)
         silent = time.monotonic() - self._odom_wall
@@ -496,22 +624,25 @@ class PlannerNode(Node):
             v, omega = 0.0, 0.0
             status = Status('stale_odom', f'no odometry received for {silent:.1f} s '
                                           f'(steady clock)')
-        if self._p['twist_stamped']:
-            stamp = sec_to_stamp(max(now, 0.0))
-            self._cmd_pub.publish(make_twist_stamped(v, omega, self._p['base_frame_id'],
-                                                     stamp))
+        if self.rh.goal is None or status.reason == 'reached':
+            if not self._idle_zero_sent:
+                self._publish_cmd(0.0, 0.0)
+                self._idle_zero_sent = True
+                if status.reason == 'reached':
+                    self._clear_plan()
         else:
-            self._cmd_pub.publish(make_twist(v, omega))
-        self._cmd_rate.tick(time.monotonic())
+            self._publish_cmd(v, omega)
+            self._idle_zero_sent = False
         if status.reason != self._status.reason:
             # rclpy forbids two severities at one call site: one call per severity.
-            if status.reason in _OK_REASONS + ('planning',):
+            if status.reason in diagnostics.OK_REASONS + ('planning',):
                 self.get_logger().info(f'{status.reason}: {status.message}')
             else:
                 self.get_logger().warning(f'{status.reason}: {status.message}')
             self._next_diag = 0.0
         self._status = status
 
+    @_guarded('diagnostics timer')
     def _on_diagnostics(self) -> None:
         """Publish the diagnostics when due (every period and on a status change)."""
         if time.monotonic() >= self._next_diag:
@@ -521,96 +652,40 @@ class PlannerNode(Node):
         """Publish one DiagnosticArray with the status, latencies and counters."""
         wall = time.monotonic()
         self._next_diag = wall + self._p['diagnostics_period_s']
-        status = self._status
-        level = (DiagnosticStatus.OK if status.reason in _OK_REASONS else
-                 DiagnosticStatus.ERROR if status.reason in _ERROR_REASONS else
-                 DiagnosticStatus.WARN)
-        latency = self.rh.latency_ms()
-        report = self._last_plan_report
-        goal = self.rh.goal
+        status, rh = self._status, self.rh
+        latency = rh.latency_ms() if rh is not None else dict.fromkeys(('p50', 'p95', 'max'))
+        goal = rh.goal if rh is not None else None
         values = {
-            'ready': str(self._ready.is_set()).lower(),
+            'ready': str(self._active).lower(),
+            'lifecycle': self._state_machine.current_state[1],
             'status': status.reason,
-            'cycle': str(self.rh.replans),
-            'replan_latency_ms_p50': _fmt(latency['p50']),
-            'replan_latency_ms_p95': _fmt(latency['p95']),
-            'replan_latency_ms_max': _fmt(latency['max']),
-            'replans': str(self.rh.replans),
-            'map_cells': str(len(self.rh.map)),
+            'cycle': str(rh.replans if rh is not None else 0),
+            'replan_latency_ms_p50': diagnostics.fmt(latency['p50']),
+            'replan_latency_ms_p95': diagnostics.fmt(latency['p95']),
+            'replan_latency_ms_max': diagnostics.fmt(latency['max']),
+            'replans': str(rh.replans if rh is not None else 0),
+            'map_cells': str(len(rh.map) if rh is not None else 0),
             'cmd_vel_rate_hz': f'{self._cmd_rate.rate(wall):.1f}',
-            'startup_s': _fmt(self._startup_s, 2),
-            'warmup_s': _fmt(self._warmup_s, 2),
+            'ready_after_start_s': diagnostics.fmt(self._ready_s, 2),
+            'warmup_s': diagnostics.fmt(self._warmup_s, 2),
             'goal': 'none' if goal is None else f'{goal[0]:.2f},{goal[1]:.2f}',
+            'clock': self._clock_problem or 'ok',
         }
-        if report is not None:
-            values.update({
-                'replan_latency_ms': f'{1e3 * report.latency_s:.1f}',
-                'last_replan_reason': report.status.reason,
-                'coverage': f'{report.coverage:.2f}',
-                'fit_ms': f'{1e3 * report.fit_time_s:.1f}',
-                'solve_ms': f'{1e3 * report.solve_time_s:.1f}',
-                'min_tipover_deg': _fmt(report.min_tipover_deg, 1),
-                'max_residual_m': _fmt(report.max_residual_m, 4),
-                'local_goal': ('none' if report.local_goal is None else
-                               f'{report.local_goal[0]:.2f},{report.local_goal[1]:.2f}'),
-            })
+        if self._last_plan_report is not None:
+            values.update(diagnostics.report_values(self._last_plan_report))
         values.update({key: str(count) for key, count in self._counts.items()})
-        diag = DiagnosticStatus(level=level, name=f'{self.get_name()}: navigation',
-                                message=f'{status.reason}: {status.message}',
-                                hardware_id='uneven_planner')
-        diag.values = [KeyValue(key=k, value=v) for k, v in values.items()]
-        msg = DiagnosticArray(status=[diag])
-        msg.header.stamp = sec_to_stamp(max(self._now(), 0.0))
-        self._diag_pub.publish(msg)
+        message = status.message
+        if self._clock_problem is not None and status.reason == 'stale_odom':
+            message = f'{message}: {self._clock_problem}'
+        self._diag_pub.publish(diagnostics.diagnostic_array(
+            self.get_name(), status.reason, message, values, self._stamp(),
+            clock_problem=self._clock_problem is not None))
 
-    # ------------------------------------------------------------------ planning thread
-
-    def _warmup(self) -> None:
-        """Compile everything a planning cycle and the markers run, for their shapes."""
-        started = time.monotonic()
-        report = warm_up(self.planner, self.rh.vehicle, self.rh.config, self._tracking)
-        if self._p['publish_markers']:
-            self._patch_heights(report.terrain)
-        self._warmup_s = time.monotonic() - started
-
-    def _planning_loop(self) -> None:
-        """Compile, report ready, then ingest clouds and run planning cycles until stopped."""
-        try:
-            self._warmup()
-        except Exception as error:  # noqa: B902 - any failure here means no planner
-            self.failed = f'planner warm-up failed: {type(error).__name__}: {error}'
-            self.get_logger().error(self.failed + '\n' + traceback.format_exc())
-            self._stop.set()
-            return
-        if self._stop.is_set():
-            return
-        self._startup_s = time.monotonic() - self._started_wall
-        self._ready.set()
-        self._status = Status('no_goal', 'ready')
-        self._next_diag = 0.0
-        cache = 'off' if self._cache_dir is None else str(self._cache_dir)
-        self.get_logger().info(f'planner ready (warm-up {self._warmup_s:.1f} s, start-up '
-                               f'{self._startup_s:.1f} s, JAX cache {cache})')
-        last_cycle = -math.inf
-        while not self._stop.wait(PLANNING_POLL_S):
-            try:
-                now = self._now()
-                if now < last_cycle:
-                    last_cycle = -math.inf  # the clock went back (a restarted sim)
-                if now - last_cycle >= self._p['replan_period_s']:
-                    last_cycle = now
-                    self._after_cycle(self.rh.cycle(now))
-            except Exception as error:  # noqa: B902 - the node must survive any input
-                if self._stop.is_set():
-                    return
-                self.rh.halt(Status('planner_error', f'{type(error).__name__}: {error}'))
-                self._warn('cycle_error', 'planning cycle failed: '
-                           + traceback.format_exc())
-
+    @_guarded('map update timer')
     def _ingest_cloud(self) -> None:
         """Decode, transform and add the newest cloud to the map; drop bad ones with a log."""
-        if not self._ready.is_set():
-            return  # keep the newest for after the warm-up; the map is not needed before
+        if not self._active:
+            return
         with self._cloud_lock:
             msg, self._cloud_msg = self._cloud_msg, None
         if msg is None:
@@ -623,6 +698,13 @@ class PlannerNode(Node):
                        f'{error}')
             return
         stamp = stamp_to_sec(msg.header.stamp)
+        ahead = stamp - self._now()
+        if ahead > self._p['cloud_timeout_s']:
+            self._counts['clouds_dropped'] += 1
+            self._clock_jumped(f'a cloud is stamped {ahead:.1f} s ahead of the clock of this node '
+                               '(a clock jump, or use_sim_time without /clock?): dropped it, '
+                               'cleared the map and every stamp')
+            return
         frame = msg.header.frame_id
         if frame not in ('', self._p['odom_frame_id']):
             pose = self._frame_in_odom(frame, stamp)
@@ -641,12 +723,37 @@ class PlannerNode(Node):
             self._counts['clouds_dropped'] += 1
             self._warn('cloud_invalid', f'dropped cloud: {error}')
 
+    # ------------------------------------------------------------------ planning thread
+
+    def _planning_loop(self) -> None:
+        """Run planning cycles every replan_period_s of ROS time until stopped."""
+        last_cycle, last_now = -math.inf, None
+        while not self._thread_stop.wait(PLANNING_POLL_S):
+            try:
+                self._apply_pending_parameters()
+                now = self._now()
+                if last_now is not None and now < last_now - CLOCK_JUMP_BACK_S:
+                    self._clock_jumped(f'the clock jumped back {last_now - now:.1f} s (a '
+                                       'restarted simulator or a looped bag?): cleared the '
+                                       'map and every stamp')
+                    self._clear_plan()
+                    last_cycle = -math.inf
+                last_now = now
+                self._follow_goal_frame()
+                if now - last_cycle >= self._p['replan_period_s']:
+                    last_cycle = now
+                    self._after_cycle(self.rh.cycle(now))
+            except Exception as error:  # noqa: B902 - the node must survive any input
+                if self._thread_stop.is_set():
+                    return
+                self._on_exception('planning cycle', error)
+
     def _after_cycle(self, report: CycleReport) -> None:
-        """Publish the plan and markers of a cycle that planned; log status changes."""
+        """Publish the plan and markers of a cycle that planned."""
         if report.latency_s > 0.0:
             self._last_plan_report = report
             self._publish_diagnostics()  # one per replan, with its latency
-        if not report.planned:
+        if not report.planned or not self._active:
             return
         result = report.result
         poses = result.poses
@@ -655,86 +762,20 @@ class PlannerNode(Node):
                                 np.asarray(result.yaw)])
         times = report.start_time + np.asarray(result.times, dtype=float)
         stamp = sec_to_stamp(max(report.stamp, 0.0))
-        self._plan_pub.publish(path_msg(self._p['odom_frame_id'], stamp, rows,
-                                        times=np.maximum(times, 0.0)))
-        if self._p['publish_markers']:
-            self._marker_pub.publish(self._markers(report, stamp))
-
-    # ------------------------------------------------------------------ markers
-
-    def _patch_grid(self, center: Sequence[float]) -> np.ndarray:
-        """Return the (M, 2) marker grid of the patch disc around ``center``."""
-        radius = self.rh.config.patch_radius
-        step = self._p['marker_spacing']
-        offsets = np.arange(-radius, radius + 1e-9, step)
-        gx, gy = np.meshgrid(offsets, offsets)
-        inside = gx ** 2 + gy ** 2 <= radius * radius
-        return np.column_stack([gx[inside], gy[inside]]) + np.asarray(center, dtype=float)
-
-    def _patch_heights(self, terrain: Any) -> tuple[np.ndarray, np.ndarray]:
-        """Return the marker grid around the terrain's centre and its heights."""
-        xy = self._patch_grid(np.asarray(terrain.center))
-        return xy, np.asarray(height(terrain, xy[:, 0], xy[:, 1]))
-
-    def _markers(self, report: CycleReport, stamp: Any) -> MarkerArray:
-        """Build the patch, contact and local-goal markers of a cycle."""
         frame = self._p['odom_frame_id']
-
-        def marker(ident: int, kind: int, namespace: str, scale: float) -> Marker:
-            m = Marker(id=ident, type=kind, action=Marker.ADD, ns=namespace)
-            m.header.frame_id = frame
-            m.header.stamp = stamp
-            m.pose.orientation.w = 1.0
-            m.scale.x = m.scale.y = m.scale.z = scale
-            return m
-
-        xy, z = self._patch_heights(report.terrain)
-        patch = marker(0, Marker.POINTS, 'patch', 0.6 * self._p['marker_spacing'])
-        low, span = float(z.min()), max(float(np.ptp(z)), 1e-6)
-        patch.points = [Point(x=float(a), y=float(b), z=float(c))
-                        for a, b, c in zip(xy[:, 0], xy[:, 1], z)]
-        patch.colors = [_ramp((float(c) - low) / span) for c in z]
-        result = report.result
-        contacts = np.asarray(result.poses.contacts, dtype=float)  # (K, 4, 3)
-        theta = np.degrees(np.asarray(result.theta, dtype=float))  # (K, 4), edge i: i -> i+1
-        wheel_margin = np.minimum(theta, np.roll(theta, 1, axis=1))  # both edges at a wheel
-        stride = max(1, contacts.shape[0] // 50)
-        wheels = marker(1, Marker.SPHERE_LIST, 'contacts', 0.08)
-        limit = self.rh.config.min_tipover_deg
-        for k in range(0, contacts.shape[0], stride):
-            for i in range(4):
-                wheels.points.append(Point(x=float(contacts[k, i, 0]),
-                                           y=float(contacts[k, i, 1]),
-                                           z=float(contacts[k, i, 2])))
-                wheels.colors.append(_margin_colour(float(wheel_margin[k, i]), limit))
-        goal = marker(2, Marker.SPHERE, 'local_goal', 0.3)
-        gx, gy = report.local_goal
-        goal.pose.position = Point(x=gx, y=gy, z=float(np.asarray(result.poses.z)[-1]))
-        goal.color = ColorRGBA(r=0.2, g=0.4, b=1.0, a=0.8)
-        return MarkerArray(markers=[patch, wheels, goal])
-
-    # ------------------------------------------------------------------ shutdown
-
-    def shutdown(self, timeout: float = 5.0) -> None:
-        """Stop the planning thread, waiting up to ``timeout`` s for a cycle to end."""
-        self._stop.set()
-        if self._thread.is_alive():
-            self._thread.join(timeout)
+        self._plan_pub.publish(path_msg(frame, stamp, rows, times=np.maximum(times, 0.0)))
+        if self._p['publish_markers']:
+            self._marker_pub.publish(markers.plan_markers(
+                report, frame, stamp, self.rh.config.patch_radius, self._p['marker_spacing'],
+                self.rh.config.min_tipover_deg))
 
     def summary(self) -> str:
         """Return the replan latency and cmd_vel statistics of the run."""
         latency = self.rh.latency_ms()
-        return (f'{self.rh.replans} replans, latency p50 {_fmt(latency["p50"])} ms, p95 '
-                f'{_fmt(latency["p95"])} ms; clouds {self._counts["clouds"]} received, '
-                f'{self._counts["clouds_superseded"]} superseded, '
+        return (f'{self.rh.replans} replans, latency p50 {diagnostics.fmt(latency["p50"])} ms, '
+                f'p95 {diagnostics.fmt(latency["p95"])} ms; clouds {self._counts["clouds"]} '
+                f'received, {self._counts["clouds_superseded"]} superseded, '
                 f'{self._counts["clouds_dropped"]} dropped')
-
-
-def _fmt(value: Optional[float], digits: int = 1) -> str:
-    """Format a number, or 'nan' for None / NaN."""
-    if value is None or not math.isfinite(value):
-        return 'nan'
-    return f'{value:.{digits}f}'
 
 
 def main(argv: Optional[list[str]] = None) -> int:
@@ -759,17 +800,15 @@ def main(argv: Optional[list[str]] = None) -> int:
     node = None
     code = 0
     try:
-        node = PlannerNode()
-        node.start()
+        node = PlannerNode(stop=stop)
         executor = SingleThreadedExecutor()
         executor.add_node(node)
-        while not stop.is_set() and node.failed is None:
-            executor.spin_once(timeout_sec=0.1)
-        if node.failed is not None:
+        if node.autostart and not node.start() and not stop.is_set():
             print(f'{NODE_NAME}: error: {node.failed}', file=sys.stderr)
             code = 1
         else:
-            node.get_logger().info(node.summary())
+            while not stop.is_set() and not node.finished:
+                executor.spin_once(timeout_sec=0.1)
     except PlannerNodeError as error:
         print(f'{NODE_NAME}: error: {error}', file=sys.stderr)
         code = 1
@@ -777,7 +816,7 @@ def main(argv: Optional[list[str]] = None) -> int:
         for signum, handler in previous.items():
             signal.signal(signum, handler)
         if node is not None:
-            node.shutdown()
+            node.close()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

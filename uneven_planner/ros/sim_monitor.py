@@ -147,8 +147,8 @@ class SimMonitor(Node):
 
     # Queries ---------------------------------------------------------------------------
     def ready(self) -> bool:
-        """Both nodes are up: the sim publishes odometry, the planner has compiled and drives."""
-        return bool(self.track) and len(self._cmd_wall) > 0 and self._planner_ready
+        """Both nodes are up: the sim publishes odometry, the planner is compiled and active."""
+        return bool(self.track) and self._planner_ready
 
     def sim_time(self) -> float:
         """Latest sim time seen (clock or odometry)."""

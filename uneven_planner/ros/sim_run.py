@@ -127,7 +127,7 @@ def run_sim(run: SimRun) -> dict:
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
 
     sim_overrides = {'terrain_file': os.path.abspath(terrain_file),
-                     'start_pose': [float(v) for v in run.start]}
+                     'start_pose': [float(v) for v in run.start], 'use_sim_time': True}
     planner_overrides = {'use_sim_time': True, 'use_stability': run.use_stability}
     planner_overrides.update(run.planner_overrides)
     children = []
