@@ -451,11 +451,11 @@ class PlannerNode(LifecycleNode):
         self._plan_pub.publish(path_msg(frame, stamp, np.zeros((0, 6))))
         self._marker_pub.publish(markers.delete_all(frame, stamp))
 
-    def _clock_jumped(self, message: str) -> None:
-        """Clear the map and every stamp after a clock jump; say so."""
+    def _clock_jumped(self, kind: str, message: str) -> None:
+        """Clear the map and every stamp after a clock jump; say so (each ``kind`` apart)."""
         self._counts['clock_jumps'] += 1
         self.rh.reset(message)
-        self._warn('clock_jump', message)
+        self._warn(kind, message)
 
     # ------------------------------------------------------------------ subscriptions
 
@@ -699,11 +699,16 @@ class PlannerNode(LifecycleNode):
             return
         stamp = stamp_to_sec(msg.header.stamp)
         ahead = stamp - self._now()
+        if ahead > self._p['cloud_timeout_s'] and self._clock_problem is not None:
+            self._counts['clouds_dropped'] += 1  # on the other clock, as the odometry is
+            self._warn('cloud_clock', f'dropped a cloud stamped {ahead:.0f} s ahead: '
+                       + self._clock_problem)
+            return
         if ahead > self._p['cloud_timeout_s']:
             self._counts['clouds_dropped'] += 1
-            self._clock_jumped(f'a cloud is stamped {ahead:.1f} s ahead of the clock of this node '
-                               '(a clock jump, or use_sim_time without /clock?): dropped it, '
-                               'cleared the map and every stamp')
+            self._clock_jumped('cloud_future', f'a cloud is stamped {ahead:.1f} s ahead of the '
+                               'clock of this node (a clock jump?): dropped it, cleared the '
+                               'map and every stamp')
             return
         frame = msg.header.frame_id
         if frame not in ('', self._p['odom_frame_id']):
@@ -733,9 +738,9 @@ class PlannerNode(LifecycleNode):
                 self._apply_pending_parameters()
                 now = self._now()
                 if last_now is not None and now < last_now - CLOCK_JUMP_BACK_S:
-                    self._clock_jumped(f'the clock jumped back {last_now - now:.1f} s (a '
-                                       'restarted simulator or a looped bag?): cleared the '
-                                       'map and every stamp')
+                    self._clock_jumped('clock_back', f'the clock jumped back '
+                                       f'{last_now - now:.1f} s (a restarted simulator or a '
+                                       'looped bag?): cleared the map and every stamp')
                     self._clear_plan()
                     last_cycle = -math.inf
                 last_now = now

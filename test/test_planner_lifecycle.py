@@ -1,0 +1,208 @@
+"""planner_node: lifecycle, clocks and exceptions.
+
+A child planner_node with ``autostart:=false`` and ``use_sim_time:=true`` is driven through
+lifecycle_msgs services only (get_state, change_state) while this process plays the robot
+(uneven_planner.soak.PlannerHarness) and publishes ``/clock``: odometry stamped on another
+clock is reported with what to set, the sim clock jumps back and a cloud comes from the
+future (the map is cleared, the robot drives on), deactivation commands zero once and then
+nothing, and shutdown ends the process. A second test runs the node in this process and makes
+its callbacks raise.
+"""
+
+import os
+import random
+import time
+
+from lifecycle_msgs.msg import Transition
+from lifecycle_msgs.srv import ChangeState, GetState
+import pytest
+from rosgraph_msgs.msg import Clock
+
+from uneven_planner.sim.terrains import make_terrain
+from uneven_planner.soak import PlannerHarness, PlannerProcess
+
+READY_TIMEOUT_S = 300.0  # a cold start compiles every JAX function
+START = (-4.0, -1.0, 0.3)
+GOAL = (3.0, 1.0)
+
+
+class SimClockHarness(PlannerHarness):
+    """The robot on a simulated clock that this process publishes on /clock (once started)."""
+
+    def __init__(self, grid, start):
+        super().__init__(grid, start)
+        self.clock_pub = self.node.create_publisher(Clock, '/clock', 10)
+        self.get_state = self.node.create_client(GetState, '/planner_node/get_state')
+        self.change_state = self.node.create_client(ChangeState, '/planner_node/change_state')
+        self.sim_clock = False  # False: stamps are this process's wall time
+        self.offset = 100.0 - time.monotonic()
+
+    def now(self):
+        if not self.sim_clock:
+            return super().now()
+        return time.monotonic() + self.offset
+
+    def _tick(self):
+        if self.sim_clock:
+            self.clock_pub.publish(Clock(clock=self.stamp()))
+
+    def spin(self, seconds, until=None):
+        return super().spin(seconds, until, every=self._tick)
+
+    def call(self, client, request, seconds):
+        assert client.wait_for_service(timeout_sec=30.0)
+        future = client.call_async(request)
+        assert self.spin(seconds, until=future.done), f'no answer from {client.srv_name}'
+        return future.result()
+
+    def state(self):
+        return self.call(self.get_state, GetState.Request(), 10.0).current_state.label
+
+    def transition(self, transition_id, seconds=30.0):
+        request = ChangeState.Request(transition=Transition(id=transition_id))
+        return self.call(self.change_state, request, seconds).success
+
+    def cmds_after(self, wall):
+        return [m for t, m in self.cmds if t > wall]
+
+
+@pytest.mark.slow
+def test_lifecycle_over_services_clock_jumps_and_sim_time(tmp_path):
+    domain = random.randint(1, 200)
+    previous = os.environ.get('ROS_DOMAIN_ID')
+    os.environ['ROS_DOMAIN_ID'] = str(domain)
+    log_path = tmp_path / 'planner_node.log'
+    log = open(log_path, 'wb')
+    child = PlannerProcess(domain, log, ['autostart:=false', 'use_sim_time:=true',
+                                         'replan_period_s:=0.5', 'tracking.vmax:=0.5'])
+    h = None
+    try:
+        h = SimClockHarness(make_terrain('hills', seed=3, size=30.0, resolution=0.1), START)
+        assert h.state() == 'unconfigured'
+        h.spin(1.0)
+        assert h.cmds == [] and not h.ready()
+        assert 'ignoring unknown parameters' in log_path.read_text()
+        assert 'tracking.vmax' in log_path.read_text()
+
+        assert h.transition(Transition.TRANSITION_CONFIGURE, READY_TIMEOUT_S), \
+            log_path.read_text()[-3000:]
+        assert h.state() == 'inactive'
+        h.spin(1.0)
+        assert h.cmds == [] and not h.ready(), 'inactive: no cmd_vel'
+
+        assert h.transition(Transition.TRANSITION_ACTIVATE)
+        assert h.state() == 'active'
+        assert h.spin(5.0, until=h.ready)
+        h.spin(1.5)
+        assert len(h.cmds) == 1 and h.cmds[0][1].linear.x == 0.0, 'idle: one zero, then none'
+
+        # Odometry on wall time, the node on sim time with no /clock yet: said, once.
+        assert h.spin(5.0, until=lambda: 'use_sim_time' in h.last_diag().get('clock', '')), \
+            h.last_diag()
+        assert 'no /clock received yet' in h.last_diag()['clock']
+        h.spin(1.0)
+        text = log_path.read_text()
+        assert text.count(']: clock mismatch: ') == 1, text[-2000:]
+
+        h.sim_clock = True  # /clock from now on, every stamp sim time
+        assert h.spin(5.0, until=lambda: h.last_diag().get('clock') == 'ok'), h.last_diag()
+        h.send_goal(GOAL)
+        assert h.spin(60.0, until=lambda: h.last_diag().get('status') == 'ok'
+                      and any(abs(m.linear.x) > 0.02 for _, m in h.cmds[-5:])), h.last_diag()
+
+        for jump in ('back', 'future cloud'):
+            jumps = int(h.last_diag()['clock_jumps'])
+            if jump == 'back':
+                h.offset -= 30.0  # a restarted simulator
+            else:
+                cloud = h.cloud_msg()
+                cloud.header.stamp = h.conv.sec_to_stamp(h.now() + 30.0)
+                h.publish_clouds = False  # so the map update takes this one
+                h.cloud_pub.publish(cloud)
+            assert h.spin(5.0, until=lambda: int(h.last_diag()['clock_jumps']) > jumps), \
+                h.last_diag()
+            h.publish_clouds = True
+            assert h.spin(30.0, until=lambda: h.last_diag().get('status') == 'ok'
+                          and any(abs(m.linear.x) > 0.02 for _, m in h.cmds[-5:])), \
+                (jump, h.last_diag())
+        text = log_path.read_text()
+        assert 'the clock jumped back 30' in text and 'ahead of the clock of this node' in text
+
+        plans = len(h.plans)
+        assert h.transition(Transition.TRANSITION_DEACTIVATE)
+        wall = time.monotonic()
+        assert h.state() == 'inactive'
+        last = h.cmds[-1][1]
+        assert (last.linear.x, last.angular.z) == (0.0, 0.0)
+        h.spin(1.5)
+        assert h.cmds_after(wall + 0.2) == [], 'deactivated: no cmd_vel after one zero'
+        assert any(len(p.poses) == 0 for p in h.plans[plans:])
+
+        assert h.transition(Transition.TRANSITION_CLEANUP)
+        assert h.state() == 'unconfigured'
+        assert h.transition(Transition.TRANSITION_UNCONFIGURED_SHUTDOWN)
+        assert h.spin(20.0, until=lambda: not child.alive())
+        assert child.proc.wait(timeout=5) == 0, log_path.read_text()[-3000:]
+    finally:
+        if h is not None:
+            h.close()
+        child.stop(grace_s=5.0)
+        log.close()
+        if previous is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = previous
+
+
+@pytest.mark.slow
+def test_exceptions_in_callbacks_and_the_planning_thread_stop_the_robot(capfd):
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from geometry_msgs.msg import Twist
+    from uneven_planner.ros.planner_node import PlannerNode
+
+    context = rclpy.Context()
+    rclpy.init(context=context, args=['--ros-args', '-p', 'replan_period_s:=0.2'])
+    node = PlannerNode(context=context)
+    listener = rclpy.create_node('listener', context=context)
+    executor = SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    executor.add_node(listener)
+    cmds = []
+    listener.create_subscription(Twist, 'cmd_vel', cmds.append, 50)
+
+    def spin(seconds):
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.01)
+
+    try:
+        assert node.start(), node.failed
+        node.rh.set_goal((3.0, 0.0), 0.0)  # a goal: cmd_vel flows (zero: no odometry)
+
+        def explode(*_):
+            raise RuntimeError('injected fault')
+
+        node.rh.command = explode
+        spin(1.0)
+        assert len(cmds) >= 10 and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in cmds)
+        assert node._counts['callback_errors'] >= 10
+        del node.rh.command
+        node.rh.cycle = explode
+        spin(1.0)
+        assert node._thread.is_alive()  # the planning thread lives on
+        del node.rh.cycle
+        node.close()
+        assert node.finished
+        out = capfd.readouterr()
+        text = out.out + out.err
+        assert 'control timer failed; stopping the robot' in text
+        assert 'planning cycle failed; stopping the robot' in text
+        assert 'RuntimeError: injected fault' in text and 'Traceback' in text
+        assert text.count('control timer failed') == 1  # repeats are rate-limited
+    finally:
+        executor.shutdown()
+        listener.destroy_node()
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
