@@ -41,3 +41,4 @@ def test_launch_description_builds(tmp_path, monkeypatch):
     assert defaults['sim_params'] == str(share / 'sim.yaml')
     assert defaults['planner_params'] == str(share / 'planner.yaml')
     assert defaults['terrain_file'] == ''
+    assert defaults['use_sim_time'] == 'true'  # both nodes follow the sim's /clock

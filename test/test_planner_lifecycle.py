@@ -5,8 +5,8 @@ lifecycle_msgs services only (get_state, change_state) while this process plays 
 (uneven_planner.soak.PlannerHarness) and publishes ``/clock``: odometry stamped on another
 clock is reported with what to set, the sim clock jumps back and a cloud comes from the
 future (the map is cleared, the robot drives on), deactivation commands zero once and then
-nothing, and shutdown ends the process. A second test runs the node in this process and makes
-its callbacks raise.
+nothing, and shutdown ends the process. Two more tests run the node in this process: a goal
+in ``map`` follows the (faked tf2) transform, and callbacks that raise stop the robot.
 """
 
 import os
@@ -154,55 +154,110 @@ def test_lifecycle_over_services_clock_jumps_and_sim_time(tmp_path):
             os.environ['ROS_DOMAIN_ID'] = previous
 
 
-@pytest.mark.slow
-def test_exceptions_in_callbacks_and_the_planning_thread_stop_the_robot(capfd):
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
+class InProcess:
+    """A planner_node in this process (autostart), a cmd_vel listener and their executor."""
 
-    from geometry_msgs.msg import Twist
-    from uneven_planner.ros.planner_node import PlannerNode
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
 
-    context = rclpy.Context()
-    rclpy.init(context=context, args=['--ros-args', '-p', 'replan_period_s:=0.2'])
-    node = PlannerNode(context=context)
-    listener = rclpy.create_node('listener', context=context)
-    executor = SingleThreadedExecutor(context=context)
-    executor.add_node(node)
-    executor.add_node(listener)
-    cmds = []
-    listener.create_subscription(Twist, 'cmd_vel', cmds.append, 50)
+        from geometry_msgs.msg import Twist
+        from uneven_planner.ros.planner_node import PlannerNode
+        self.rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, args=['--ros-args', '-p', 'replan_period_s:=0.2'])
+        self.node = PlannerNode(context=self.context)
+        self.listener = rclpy.create_node('listener', context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.executor.add_node(self.listener)
+        self.cmds = []
+        self.listener.create_subscription(Twist, 'cmd_vel', self.cmds.append, 50)
 
-    def spin(seconds):
+    def spin(self, seconds):
         end = time.monotonic() + seconds
         while time.monotonic() < end:
-            executor.spin_once(timeout_sec=0.01)
+            self.executor.spin_once(timeout_sec=0.01)
 
+    def close(self):
+        self.executor.shutdown()
+        self.listener.destroy_node()
+        self.node.destroy_node()
+        self.rclpy.try_shutdown(context=self.context)
+
+
+@pytest.fixture(scope='module')
+def in_process():
+    run = InProcess()
     try:
-        assert node.start(), node.failed
-        node.rh.set_goal((3.0, 0.0), 0.0)  # a goal: cmd_vel flows (zero: no odometry)
-
-        def explode(*_):
-            raise RuntimeError('injected fault')
-
-        node.rh.command = explode
-        spin(1.0)
-        assert len(cmds) >= 10 and all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in cmds)
-        assert node._counts['callback_errors'] >= 10
-        del node.rh.command
-        node.rh.cycle = explode
-        spin(1.0)
-        assert node._thread.is_alive()  # the planning thread lives on
-        del node.rh.cycle
-        node.close()
-        assert node.finished
-        out = capfd.readouterr()
-        text = out.out + out.err
-        assert 'control timer failed; stopping the robot' in text
-        assert 'planning cycle failed; stopping the robot' in text
-        assert 'RuntimeError: injected fault' in text and 'Traceback' in text
-        assert text.count('control timer failed') == 1  # repeats are rate-limited
+        assert run.node.start(), run.node.failed
+        yield run
     finally:
-        executor.shutdown()
-        listener.destroy_node()
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        run.close()
+
+
+class FakeTfBuffer:
+    """tf2_ros.Buffer's lookup_transform: ``map`` at ``offset`` (x, y) in odom, else unknown."""
+
+    def __init__(self):
+        self.offset = (2.0, 1.0)
+
+    def lookup_transform(self, target, source, when):
+        from geometry_msgs.msg import TransformStamped
+        if (target, source) != ('odom', 'map'):
+            raise LookupError(f'{source} -> {target}')
+        t = TransformStamped()
+        t.transform.translation.x, t.transform.translation.y = self.offset
+        t.transform.rotation.w = 1.0
+        return t
+
+
+@pytest.mark.slow
+def test_a_map_goal_follows_the_transform(in_process):
+    from geometry_msgs.msg import PoseStamped
+    node = in_process.node
+    node._tf_buffer = FakeTfBuffer()
+    try:
+        goal = PoseStamped()
+        goal.header.frame_id = 'map'
+        goal.pose.position.x, goal.pose.position.y = 1.0, -0.5
+        goal.pose.orientation.w = 1.0
+        node._on_goal(goal)
+        assert node.rh.goal == pytest.approx((3.0, 0.5))
+        node._tf_buffer.offset = (2.5, 1.2)  # localisation corrected map -> odom
+        node._follow_goal_frame()
+        assert node.rh.goal == pytest.approx((3.5, 0.7))
+        node._tf_buffer.offset = (2.52, 1.2)  # below GOAL_FOLLOW_M: no re-plan
+        node._follow_goal_frame()
+        assert node.rh.goal == pytest.approx((3.5, 0.7))
+    finally:
+        node._tf_buffer = None
+        node.rh.clear_goal()
+
+
+@pytest.mark.slow
+def test_exceptions_in_callbacks_and_the_planning_thread_stop_the_robot(in_process, capfd):
+    run, node = in_process, in_process.node
+    node.rh.set_goal((3.0, 0.0), 0.0)  # a goal: cmd_vel flows (zero: no odometry)
+
+    def explode(*_):
+        raise RuntimeError('injected fault')
+
+    node.rh.command = explode
+    run.spin(1.0)
+    assert len(run.cmds) >= 10
+    assert all(m.linear.x == 0.0 and m.angular.z == 0.0 for m in run.cmds)
+    assert node._counts['callback_errors'] >= 10
+    del node.rh.command
+    node.rh.cycle = explode
+    run.spin(1.0)
+    assert node._thread.is_alive()  # the planning thread lives on
+    del node.rh.cycle
+    node.close()
+    assert node.finished
+    out = capfd.readouterr()
+    text = out.out + out.err
+    assert 'control timer failed; stopping the robot' in text
+    assert 'planning cycle failed; stopping the robot' in text
+    assert 'RuntimeError: injected fault' in text and 'Traceback' in text
+    assert text.count('control timer failed') == 1  # repeats are rate-limited
