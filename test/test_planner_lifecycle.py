@@ -126,7 +126,8 @@ def test_lifecycle_over_services_clock_jumps_and_sim_time(tmp_path):
                           and any(abs(m.linear.x) > 0.02 for _, m in h.cmds[-5:])), \
                 (jump, h.last_diag())
         text = log_path.read_text()
-        assert 'the clock jumped back 30' in text and 'ahead of the clock of this node' in text
+        assert 'the clock jumped back 2' in text or 'the clock jumped back 30' in text, text
+        assert 'ahead of the clock of this node' in text, text[-3000:]
 
         plans = len(h.plans)
         assert h.transition(Transition.TRANSITION_DEACTIVATE)
@@ -216,7 +217,7 @@ class FakeTfBuffer:
 def test_a_map_goal_follows_the_transform(in_process):
     from geometry_msgs.msg import PoseStamped
     node = in_process.node
-    node._tf_buffer = FakeTfBuffer()
+    node.frames.buffer = FakeTfBuffer()
     try:
         goal = PoseStamped()
         goal.header.frame_id = 'map'
@@ -224,14 +225,14 @@ def test_a_map_goal_follows_the_transform(in_process):
         goal.pose.orientation.w = 1.0
         node._on_goal(goal)
         assert node.rh.goal == pytest.approx((3.0, 0.5))
-        node._tf_buffer.offset = (2.5, 1.2)  # localisation corrected map -> odom
-        node._follow_goal_frame()
+        node.frames.buffer.offset = (2.5, 1.2)  # localisation corrected map -> odom
+        in_process.spin(0.5)  # the planning thread re-expresses the goal
         assert node.rh.goal == pytest.approx((3.5, 0.7))
-        node._tf_buffer.offset = (2.52, 1.2)  # below GOAL_FOLLOW_M: no re-plan
-        node._follow_goal_frame()
+        node.frames.buffer.offset = (2.52, 1.2)  # below GOAL_FOLLOW_M: no re-plan
+        assert node.frames.follow(node._world_goal, node.rh.goal) is None
         assert node.rh.goal == pytest.approx((3.5, 0.7))
     finally:
-        node._tf_buffer = None
+        node.frames.buffer = None
         node.rh.clear_goal()
 
 

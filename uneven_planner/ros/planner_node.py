@@ -62,20 +62,19 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.signals import SignalHandlerOptions
-from rclpy.time import Time
 from sensor_msgs.msg import PointCloud2
 from std_msgs.msg import Empty
 from std_srvs.srv import Trigger
 from uneven_planner.core.planner import Planner
 from uneven_planner.nav.cloud_codec import CloudError
-from uneven_planner.nav.receding_horizon import base_extrinsics, CycleReport
+from uneven_planner.nav.receding_horizon import CycleReport
 from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner, Status, warm_up
 from uneven_planner.nav.stats import RateMeter
-from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
 from uneven_planner.ros import diagnostics, markers
 from uneven_planner.ros.conversions import cloud_to_xyz, make_twist, make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
+from uneven_planner.ros.frames import Frames, WorldGoal
 from uneven_planner.ros.planner_params import build_settings, NODE_NAME, PARAMETERS
 from uneven_planner.ros.planner_params import PLANNER_NAMES, Settings, SPECS, unknown_names
 from uneven_planner.ros.planner_params import usage
@@ -83,15 +82,9 @@ from uneven_planner.ros.startup import clock_mismatch, configure_jax_cache
 from uneven_planner.ros.startup import seconds_since_process_start
 from visualization_msgs.msg import MarkerArray
 
-try:  # a full ROS 2 install has tf2; the PyPI wheels do not
-    import tf2_ros
-except ImportError:
-    tf2_ros = None
-
 LOG_REPEAT_S = 10.0  # a repeated kind of bad input is logged at most this often
 PLANNING_POLL_S = 0.05  # wall seconds between checks whether a planning cycle is due
 CLOCK_JUMP_BACK_S = 0.5  # ROS time going back more than this is a jump (restart, bag loop)
-GOAL_FOLLOW_M = 0.05  # a world-frame goal that moves this much in odom is re-planned to
 JOIN_S = 5.0  # longest wait for the planning thread to finish its cycle
 FLUSH_S = 0.2  # let the last zero command leave before the node is destroyed
 SUCCESS = TransitionCallbackReturn.SUCCESS
@@ -158,17 +151,14 @@ class PlannerNode(LifecycleNode):
         self._odom_wall = -math.inf  # steady-clock time of the last valid odometry
         self._idle_zero_sent = False
         self._clock_problem: Optional[str] = None
-        self._goal_source: Optional[tuple[str, float, float]] = None  # a world-frame goal
+        self._world_goal: Optional[WorldGoal] = None
         self._cmd_rate = RateMeter(window=5.0)
         self._next_diag = 0.0
         self._last_plan_report: Optional[CycleReport] = None
         self._warmup_s = math.nan
         self._ready_s = math.nan
         self._cache = 'off'
-        self._tf_buffer = None
-        if tf2_ros is not None:
-            self._tf_buffer = tf2_ros.Buffer()
-            self._tf_listener = tf2_ros.TransformListener(self._tf_buffer, self)
+        self.frames: Optional[Frames] = None
 
     def _declare_parameters(self) -> dict[str, Any]:
         """Declare every parameter; return their values by name."""
@@ -209,6 +199,9 @@ class PlannerNode(LifecycleNode):
                 return self._refuse(self.failed or 'configure interrupted')
             self._warmup_s = time.monotonic() - started
             self.rh, self._settings, self._p = rh, settings, settings.values
+            self.frames = Frames(self, settings.values['odom_frame_id'],
+                                 settings.values['base_frame_id'],
+                                 settings.values['lidar_frame_id'], settings.lidar, rh.pose_at)
             self._create_interfaces(settings.values)
         except Exception as error:  # noqa: B902 - a failed configure is reported, not raised
             return self._refuse(f'configure failed: {type(error).__name__}: {error}\n'
@@ -342,7 +335,7 @@ class PlannerNode(LifecycleNode):
         self._stop_thread()
         if self.rh is not None:
             self.rh.clear_goal(message)
-        self._goal_source = None
+        self._world_goal = None
         self._publish_cmd(0.0, 0.0)
         self._clear_plan()
         self._idle_zero_sent = True
@@ -361,7 +354,7 @@ class PlannerNode(LifecycleNode):
         for destroy, entity in self._entities:
             destroy(entity)
         self._entities = []
-        self.rh = None
+        self.rh = self.frames = None
 
     def close(self) -> None:
         """Shut down from whatever state the node is in (a signal, the end of main)."""
@@ -398,8 +391,13 @@ class PlannerNode(LifecycleNode):
         if PLANNER_NAMES.intersection(changed):
             self.get_logger().info('new optimiser weights: compiling them (the robot keeps '
                                    'its current plan meanwhile)')
-            planner = Planner(settings.planner, settings.vehicle)
-            warm_up(planner, settings.vehicle, settings.receding, settings.tracking)
+            try:
+                planner = Planner(settings.planner, settings.vehicle)
+                warm_up(planner, settings.vehicle, settings.receding, settings.tracking)
+            except Exception as error:  # noqa: B902 - keep the working planner
+                self.get_logger().error(f'new optimiser weights do not compile, kept the old '
+                                        f'ones: {type(error).__name__}: {error}')
+                return
         self.rh.reconfigure(settings.receding, settings.tracking, planner)
         self._settings, self._p = settings, settings.values
         self.get_logger().info('parameters applied: ' + ', '.join(
@@ -510,9 +508,7 @@ class PlannerNode(LifecycleNode):
             self.get_logger().warning(f'dropped goal: {error}')
             return
         frame = msg.header.frame_id or self._p['odom_frame_id']
-        robot_frames = (self._p['odom_frame_id'], self._p['base_frame_id'],
-                        self._p['lidar_frame_id'])
-        xy = self._goal_in_odom(frame, x, y, stamp_to_sec(msg.header.stamp))
+        xy = self.frames.point_in_odom(frame, x, y)
         if xy is None:
             self._counts['goals_dropped'] += 1
             self.get_logger().warning(
@@ -525,32 +521,11 @@ class PlannerNode(LifecycleNode):
             self._counts['goals_dropped'] += 1
             self.get_logger().warning(f'dropped goal: {error}')
             return
-        self._goal_source = None if frame in robot_frames else (frame, x, y)
+        self._world_goal = None if self.frames.on_robot(frame) else WorldGoal(frame, x, y)
         self._idle_zero_sent = False
         if changed:
             self.get_logger().info(f'goal ({xy[0]:.2f}, {xy[1]:.2f}) in '
                                    f'{self._p["odom_frame_id"]} (sent in {frame})')
-
-    def _goal_in_odom(self, frame: str, x: float, y: float,
-                      stamp: float) -> Optional[tuple[float, float]]:
-        """Return a goal's odom x, y (the latest transform of ``frame``), or None."""
-        if frame == self._p['odom_frame_id']:
-            return x, y
-        pose = self._frame_in_odom(frame, stamp, latest=True)
-        if pose is None:
-            return None
-        gx, gy, _ = pose.apply(np.array([[x, y, 0.0]]))[0]
-        return float(gx), float(gy)
-
-    def _follow_goal_frame(self) -> None:
-        """Re-express a goal held in a world frame (``map``) with the newest transform."""
-        source = self._goal_source
-        if source is None:
-            return
-        xy, current = self._goal_in_odom(source[0], source[1], source[2], 0.0), self.rh.goal
-        if xy is not None and current is not None \
-                and math.hypot(xy[0] - current[0], xy[1] - current[1]) >= GOAL_FOLLOW_M:
-            self.rh.set_goal(xy, self._now())  # re-plans from the reference, no stop
 
     @_guarded('stop callback')
     def _on_stop_topic(self, msg: Empty) -> None:
@@ -573,40 +548,12 @@ class PlannerNode(LifecycleNode):
         if not self._active:
             return False
         self.rh.clear_goal(f'stopped by {source}; send a goal to drive again')
-        self._goal_source = None
+        self._world_goal = None
         self._publish_cmd(0.0, 0.0)
         self._idle_zero_sent = True
         self._clear_plan()
         self.get_logger().info(f'stopped by {source}: goal cancelled')
         return True
-
-    def _frame_in_odom(self, frame: str, stamp: float, latest: bool = False
-                       ) -> Optional[Extrinsics]:
-        """Return the pose of ``frame`` in the odom frame at ``stamp``, or None if unknown.
-
-        tf2 first where it is importable; else the base frame from the nearest odometry
-        (the latest with ``latest``) and the LiDAR frame through the configured extrinsics.
-        """
-        if self._tf_buffer is not None:
-            try:
-                when = Time() if latest else Time(nanoseconds=int(stamp * 1e9))
-                t = self._tf_buffer.lookup_transform(self._p['odom_frame_id'], frame,
-                                                     when).transform
-                q = t.rotation
-                return Extrinsics((t.translation.x, t.translation.y, t.translation.z),
-                                  quat_to_rpy((q.x, q.y, q.z, q.w)))
-            except Exception:  # noqa: B902 - tf2's lookup errors share no base class here
-                pass
-        if frame == self._p['base_frame_id']:
-            mount = Extrinsics()
-        elif frame == self._p['lidar_frame_id']:
-            mount = self._settings.lidar
-        else:
-            return None
-        base = self.rh.pose_at(None if latest else stamp, self._p['cloud_pose_max_gap_s'])
-        if base is None:
-            return None
-        return mount.then(base_extrinsics(base))
 
     # ------------------------------------------------------------------ timers
 
@@ -712,7 +659,7 @@ class PlannerNode(LifecycleNode):
             return
         frame = msg.header.frame_id
         if frame not in ('', self._p['odom_frame_id']):
-            pose = self._frame_in_odom(frame, stamp)
+            pose = self.frames.in_odom(frame, stamp, self._p['cloud_pose_max_gap_s'])
             if pose is None:
                 self._counts['clouds_dropped'] += 1
                 known = frame in (self._p['base_frame_id'], self._p['lidar_frame_id'])
@@ -744,7 +691,9 @@ class PlannerNode(LifecycleNode):
                     self._clear_plan()
                     last_cycle = -math.inf
                 last_now = now
-                self._follow_goal_frame()
+                moved = self.frames.follow(self._world_goal, self.rh.goal)
+                if moved is not None:
+                    self.rh.set_goal(moved, now)  # re-plans from the reference, no stop
                 if now - last_cycle >= self._p['replan_period_s']:
                     last_cycle = now
                     self._after_cycle(self.rh.cycle(now))
