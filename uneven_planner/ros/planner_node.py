@@ -293,8 +293,8 @@ class PlannerNode(LifecycleNode):
         self._ready_s = seconds_since_process_start()
         self.get_logger().info(
             f'planner ready: {self._ready_s:.1f} s after process start (imports and node '
-            f'{self._constructed_s:.1f} s, warm-up {self._warmup_s:.1f} s, JAX cache '
-            f'{self._cache})')
+            f'{self._constructed_s:.1f} s, warm-up {self._warmup_s:.1f} s; CPU time '
+            f'{time.process_time():.1f} s; JAX cache {self._cache})')
         self._publish_diagnostics()
         return SUCCESS
 
