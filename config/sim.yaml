@@ -8,7 +8,12 @@ husky_sim_node:
     physics_rate_hz: 240.0          # physics steps per sim second
     real_time_factor: 1.0           # requested sim s per wall s; a slow CPU runs sim time slower
     update_rate_hz: 100.0           # wall-clock loop that steps the physics in chunks
-    odom_rate_hz: 50.0              # sim time
+    odom_rate_hz: 50.0              # sim time (odom and sim/ground_truth)
+    odom_2d: false                  # true: odom z, roll, pitch zero, as a real base's 2-D EKF
+    publish_imu: true               # sensor_msgs/Imu on imu
+    imu_rate_hz: 50.0               # sim time
+    imu_frame_id: base_link
+    imu_orientation: true           # false: no orientation (covariance[0] = -1), raw IMU
     lidar_rate_hz: 10.0             # sim time
     lidar_channels: 16
     lidar_azimuth_steps: 180        # 2 deg steps: ~30 ms of one core a scan (1800 for a VLP-16)
@@ -20,6 +25,7 @@ husky_sim_node:
     lidar_xyz: [0.0, 0.0, 0.495]    # LiDAR origin in base_link, m (no TF: consumers need this)
     lidar_rpy: [0.0, 0.0, 0.0]      # LiDAR orientation in base_link, rad
     points_in_odom_frame: false     # true: points already in odom_frame_id
+    publish_points_odom: true       # also the cloud in odom_frame_id on points_odom (RViz)
     cmd_timeout_s: 0.5              # sim s of cmd_vel silence before the base stops
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
     tip_roll_limit_deg: 45.0

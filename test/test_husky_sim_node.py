@@ -18,9 +18,10 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import Imu, PointCloud2
 from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
-from uneven_planner.nav.transforms import rotation_matrix
+from uneven_planner.nav.attitude import roll_pitch_from_gravity
+from uneven_planner.nav.transforms import quat_to_rpy, rotation_matrix
 from uneven_planner.ros import conversions
 from uneven_planner.ros import husky_sim_node
 from uneven_planner.sim.lidar import DEFAULT_MOUNT
@@ -78,6 +79,16 @@ class SimProcess:
             self.clock = collections.deque(maxlen=500)
             self.clouds = collections.deque(maxlen=5)
             self.status = collections.deque(maxlen=50)
+            self.truth = collections.deque(maxlen=500)
+            self.imu = collections.deque(maxlen=500)
+            self.clouds_odom = collections.deque(maxlen=5)
+            self.node.create_subscription(Odometry, 'sim/ground_truth',
+                                          lambda m: self.truth.append(m), 50)
+            self.node.create_subscription(Imu, 'imu', lambda m: self.imu.append(m),
+                                          qos_profile_sensor_data)
+            self.node.create_subscription(PointCloud2, 'points_odom',
+                                          lambda m: self.clouds_odom.append(m),
+                                          qos_profile_sensor_data)
             self.node.create_subscription(Odometry, 'odom', lambda m: self.odom.append(m), 50)
             self.node.create_subscription(Clock, '/clock', lambda m: self.clock.append(m), 50)
             self.node.create_subscription(PointCloud2, 'points',
@@ -219,6 +230,28 @@ def test_points_lie_on_the_terrain(gentle):
     assert np.percentile(error, 90) < 0.06
 
 
+def test_ground_truth_imu_and_odom_frame_cloud_agree_with_3d_odometry(gentle):
+    sim, grid = gentle
+    sim.spin_until(lambda: sim.truth and sim.imu and sim.clouds_odom, 10.0)
+    odom, truth = sim.odom[-1], sim.truth[-1]
+    state, exact = conversions.odometry_to_state(odom), conversions.odometry_to_state(truth)
+    assert (state.z, state.roll, state.pitch) == pytest.approx(
+        (exact.z, exact.roll, exact.pitch), abs=1e-4)  # at rest, 3-D odometry is the truth
+    imu = sim.imu[-1]
+    assert imu.header.frame_id == 'base_link' and imu.orientation_covariance[0] > 0.0
+    sample = conversions.imu_to_sample(imu)
+    roll, pitch, _ = quat_to_rpy(sample.orientation)
+    assert (roll, pitch) == pytest.approx((exact.roll, exact.pitch), abs=1e-3)
+    assert np.linalg.norm(sample.linear_acceleration) == pytest.approx(9.81, abs=0.2)
+    assert roll_pitch_from_gravity(sample.linear_acceleration) == pytest.approx(
+        (exact.roll, exact.pitch), abs=math.radians(1.0))
+    assert np.abs(sample.angular_velocity).max() < 0.05
+    cloud = sim.clouds_odom[-1]
+    assert cloud.header.frame_id == 'odom'
+    error = _on_terrain_error(grid, conversions.cloud_to_xyz(cloud))
+    assert np.median(error) < 0.03
+
+
 def test_status_reports_an_upright_robot(gentle):
     sim, _ = gentle
     sim.status.clear()
@@ -337,6 +370,34 @@ def test_odom_frame_points_twist_stamped_and_tip_over(tmp_path):
             moved = conversions.odometry_to_state(sim.odom[-1])
             assert moved.x - state.x > 0.3
             assert sim.log().count('tip-over at') == 1
+        finally:
+            sim.close()
+
+
+def test_two_d_odometry_and_a_raw_imu_on_a_side_slope(tmp_path):
+    _tilted_terrain(tmp_path / 'tilted.npz', 6.0)
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv('ROS_DOMAIN_ID', '0')
+        sim = SimProcess(tmp_path / 'sim.log', tmp_path / 'tilted.npz', 'odom_2d:=true',
+                         'imu_orientation:=false', 'publish_points_odom:=false',
+                         'lidar_azimuth_steps:=90')
+        try:
+            sim.spin_until(lambda: sim.odom and sim.truth and len(sim.imu) > 20, STARTUP_S)
+            state = conversions.odometry_to_state(sim.odom[-1])
+            exact = conversions.odometry_to_state(sim.truth[-1])
+            assert (state.z, state.roll, state.pitch) == (0.0, 0.0, 0.0)  # exactly: 2-D
+            assert math.degrees(exact.roll) == pytest.approx(6.0, abs=0.5)
+            assert (state.x, state.y, state.yaw) == pytest.approx(
+                (exact.x, exact.y, exact.yaw), abs=0.01)
+            assert sim.imu[-1].orientation_covariance[0] == -1.0
+            assert conversions.imu_to_sample(sim.imu[-1]).orientation is None
+            forces = np.array([conversions.imu_to_sample(m).linear_acceleration
+                               for m in list(sim.imu)[-20:]])
+            roll, pitch = roll_pitch_from_gravity(forces.mean(axis=0))
+            assert (roll, pitch) == pytest.approx((exact.roll, exact.pitch),
+                                                  abs=math.radians(0.5))
+            sim.spin_for(1.0)
+            assert not sim.clouds_odom and sim.clouds
         finally:
             sim.close()
 

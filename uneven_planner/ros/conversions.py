@@ -16,16 +16,19 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path
 import numpy as np
-from sensor_msgs.msg import PointCloud2, PointField
+from sensor_msgs.msg import Imu, PointCloud2, PointField
 
+from uneven_planner.nav.attitude import ImuSample
 from uneven_planner.nav.cloud_codec import CloudError, decode_xyz, DEFAULT_MAX_POINTS, encode_xyz
 from uneven_planner.nav.odometry import OdomState
 from uneven_planner.nav.transforms import matrix_to_rpy, quat_to_matrix, rpy_to_quat
+from uneven_planner.nav.transforms import validate_quaternion
 
 __all__ = [
     'CloudError', 'OdomState', 'cloud_to_xyz', 'xyz_to_cloud', 'odometry_to_state',
     'make_odometry', 'pose_stamped_to_xy', 'twist_to_vw', 'twist_stamped_to_vw', 'make_twist',
-    'make_twist_stamped', 'stamp_to_sec', 'sec_to_stamp', 'path_msg',
+    'make_twist_stamped', 'stamp_to_sec', 'sec_to_stamp', 'path_msg', 'imu_to_sample',
+    'make_imu',
 ]
 
 _NANO = 1_000_000_000
@@ -117,6 +120,53 @@ def make_odometry(stamp: Time, frame_id: str, child_frame_id: str, xyz: Sequence
     linear.x, linear.y, linear.z = (float(v) for v in linear_body)
     angular.x, angular.y, angular.z = (float(v) for v in angular_body)
     return msg
+
+
+def imu_to_sample(msg: Imu) -> ImuSample:
+    """Convert sensor_msgs/Imu to an ImuSample; no orientation when its covariance[0] is -1.
+
+    Raises ValueError for a NaN or non-unit orientation or non-finite rates / accelerations.
+    """
+    orientation = None
+    if msg.orientation_covariance[0] != -1.0:
+        q = msg.orientation
+        orientation = tuple(float(v) for v in validate_quaternion((q.x, q.y, q.z, q.w)))
+    a, w = msg.linear_acceleration, msg.angular_velocity
+    return ImuSample(stamp=stamp_to_sec(msg.header.stamp), orientation=orientation,
+                     linear_acceleration=tuple(float(v) for v in _finite(
+                         (a.x, a.y, a.z), 'imu linear acceleration')),
+                     angular_velocity=tuple(float(v) for v in _finite(
+                         (w.x, w.y, w.z), 'imu angular velocity')))
+
+
+def make_imu(stamp: Time, frame_id: str, rpy: Optional[Sequence[float]],
+             angular_velocity: Sequence[float], linear_acceleration: Sequence[float],
+             variances: Sequence[float] = (1e-4, 1e-4, 1e-3)) -> Imu:
+    """Build sensor_msgs/Imu; ``rpy`` None publishes no orientation (covariance[0] = -1).
+
+    ``variances`` are the diagonal variances of orientation (rad^2), angular velocity
+    ((rad/s)^2) and linear acceleration ((m/s^2)^2).
+    """
+    msg = Imu()
+    msg.header.stamp = stamp
+    msg.header.frame_id = frame_id
+    if rpy is None:
+        msg.orientation_covariance[0] = -1.0
+    else:
+        q = msg.orientation
+        q.x, q.y, q.z, q.w = (float(v) for v in rpy_to_quat(*rpy))
+        msg.orientation_covariance = _diagonal(variances[0])
+    w, a = msg.angular_velocity, msg.linear_acceleration
+    w.x, w.y, w.z = (float(v) for v in angular_velocity)
+    a.x, a.y, a.z = (float(v) for v in linear_acceleration)
+    msg.angular_velocity_covariance = _diagonal(variances[1])
+    msg.linear_acceleration_covariance = _diagonal(variances[2])
+    return msg
+
+
+def _diagonal(variance: float) -> np.ndarray:
+    """Return a row-major 3x3 covariance with ``variance`` on the diagonal, as a message wants."""
+    return np.diag([float(variance)] * 3).ravel()
 
 
 def pose_stamped_to_xy(msg: PoseStamped) -> tuple[float, float]:

@@ -1,10 +1,16 @@
 """PyBullet stand-in for Gazebo: the Husky on a terrain file, driven by ``cmd_vel``.
 
-Publishes ground-truth ``odom`` (odom -> base_link, like Gazebo's odometry plugin), a
-simulated 3-D LiDAR on ``points`` (sensor-data QoS), ``/clock`` and ``sim/status``
-(diagnostic_msgs/DiagnosticArray). Subscribes ``cmd_vel`` (geometry_msgs/Twist, or
-TwistStamped with ``twist_stamped``), fed to a skid-steer base driver that stops the robot once
-commands have been silent for ``cmd_timeout_s`` sim seconds.
+Publishes ``odom`` (odom -> base_link: the exact 3-D pose like Gazebo's odometry plugin, or
+with ``odom_2d`` z, roll and pitch zeroed, as a real base's 2-D localisation publishes it), the
+exact 3-D pose on ``sim/ground_truth`` either way (like Gazebo's p3d plugin), an IMU on
+``imu`` (sensor_msgs/Imu in ``imu_frame_id``: orientation, or none with
+``imu_orientation: false`` as from a raw IMU, body rates and the specific force, gravity
+included), a simulated 3-D LiDAR on ``points`` (sensor-data QoS) and, with
+``publish_points_odom``, the same cloud in the odom frame on ``points_odom`` (so RViz shows it
+with no TF), ``/clock`` and ``sim/status`` (diagnostic_msgs/DiagnosticArray). Subscribes
+``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with ``twist_stamped``), fed to a skid-steer
+base driver that stops the robot once commands have been silent for ``cmd_timeout_s`` sim
+seconds.
 
 Timing: a wall-clock (steady) timer at ``update_rate_hz`` advances the physics in chunks to
 keep sim time at ``real_time_factor`` x wall time. A chunk is capped, and a backlog of more than
@@ -15,7 +21,9 @@ sim's data should run with ``use_sim_time: true``. A scan is instantaneous (no m
 
 There is no TF (no tf2 in the PyPI ROS wheels): the LiDAR pose in base_link is the
 ``lidar_xyz`` / ``lidar_rpy`` parameters, which a consumer must be configured with too, or
-set ``points_in_odom_frame`` to receive the points already in the odom frame.
+set ``points_in_odom_frame`` to receive the points already in the odom frame. 2-D odometry
+keeps the exact x, y and yaw (a perfect planar localisation); its twist is the body-frame
+velocity without its z parts (what a wheel-odometry EKF in 2-D mode reports).
 """
 
 from __future__ import annotations
@@ -39,17 +47,18 @@ from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import Imu, PointCloud2
 
 from uneven_planner.core.terrain_file import load_terrain, TerrainFileError
 from uneven_planner.nav.transforms import rotation_matrix
-from uneven_planner.ros.conversions import make_odometry, sec_to_stamp, twist_stamped_to_vw
+from uneven_planner.ros.conversions import make_imu, make_odometry, sec_to_stamp
+from uneven_planner.ros.conversions import twist_stamped_to_vw
 from uneven_planner.ros.conversions import twist_to_vw, xyz_to_cloud
 from uneven_planner.ros.params import ParamSpec
 from uneven_planner.sim.drive import SkidSteerDriver
 from uneven_planner.sim.lidar import DEFAULT_MOUNT, Lidar
 from uneven_planner.sim.terrains import default_terrain_path
-from uneven_planner.sim.world import HuskyWorld
+from uneven_planner.sim.world import GRAVITY, HuskyWorld
 
 NODE_NAME = 'husky_sim_node'
 MAX_CHUNK_S = 0.05  # most sim seconds one timer tick advances
@@ -68,7 +77,15 @@ PARAMETERS = (
               'cannot keep up, sim time runs slower (see sim/status)', 0.05, 20.0),
     ParamSpec('update_rate_hz', 100.0, 'wall-clock rate of the loop that steps the physics '
               'in chunks and serves cmd_vel between them', 10.0, 1000.0),
-    ParamSpec('odom_rate_hz', 50.0, 'odom publication rate, sim time', 1.0, 1000.0),
+    ParamSpec('odom_rate_hz', 50.0, 'odom (and sim/ground_truth) rate, sim time', 1.0, 1000.0),
+    ParamSpec('odom_2d', False, "publish odom with z, roll and pitch zero (as a real base's "
+              '2-D localisation); sim/ground_truth keeps the 3-D pose'),
+    ParamSpec('publish_imu', True, 'publish sensor_msgs/Imu on imu'),
+    ParamSpec('imu_rate_hz', 50.0, 'IMU rate, sim time', 1.0, 1000.0),
+    ParamSpec('imu_frame_id', 'base_link', 'frame_id of the IMU (at the base_link origin, '
+              'axes aligned with it)'),
+    ParamSpec('imu_orientation', True, 'publish the orientation (false: none, '
+              'orientation_covariance[0] = -1, as from a raw IMU)'),
     ParamSpec('lidar_rate_hz', 10.0, 'LiDAR scan rate, sim time', 0.1, 50.0),
     ParamSpec('lidar_channels', 16, 'LiDAR vertical channels', 1, 128),
     ParamSpec('lidar_azimuth_steps', 180, 'rays per channel and turn (VLP-16: 1800; 180 '
@@ -83,6 +100,8 @@ PARAMETERS = (
               'LiDAR orientation in base_link [roll, pitch, yaw], rad, R = Rz Ry Rx'),
     ParamSpec('points_in_odom_frame', False,
               'publish points in the odom frame instead of the sensor frame'),
+    ParamSpec('publish_points_odom', True,
+              'also publish each cloud in the odom frame on points_odom (for RViz without TF)'),
     ParamSpec('cmd_timeout_s', 0.5, 'sim seconds of cmd_vel silence after which the base '
               'ramps to a stop', 0.01, 10.0),
     ParamSpec('twist_stamped', False,
@@ -107,8 +126,9 @@ def usage() -> str:
         '[-p NAME:=VALUE ...]]',
         '',
         'PyBullet stand-in for Gazebo: a Clearpath Husky on a terrain file.',
-        'Publishes odom (nav_msgs/Odometry), points (sensor_msgs/PointCloud2, sensor-data QoS),',
-        '/clock (rosgraph_msgs/Clock) and sim/status (diagnostic_msgs/DiagnosticArray);',
+        'Publishes odom and sim/ground_truth (nav_msgs/Odometry), imu (sensor_msgs/Imu),',
+        'points and points_odom (sensor_msgs/PointCloud2, sensor-data QoS), /clock',
+        '(rosgraph_msgs/Clock) and sim/status (diagnostic_msgs/DiagnosticArray);',
         'subscribes cmd_vel (geometry_msgs/Twist, or TwistStamped with twist_stamped:=true).',
         'All stamps are sim time: run consumers with use_sim_time:=true.',
         '',
@@ -143,8 +163,9 @@ class HuskySimNode(Node):
         start = _triple(p['start_pose'], 'start_pose')
         self._lidar_xyz = _triple(p['lidar_xyz'], 'lidar_xyz')
         lidar_rpy = _triple(p['lidar_rpy'], 'lidar_rpy')
-        if p['odom_rate_hz'] > p['physics_rate_hz']:
-            raise SimConfigError('odom_rate_hz must not exceed physics_rate_hz')
+        for name in ('odom_rate_hz', 'imu_rate_hz'):
+            if p[name] > p['physics_rate_hz']:
+                raise SimConfigError(f'{name} must not exceed physics_rate_hz')
         if p['lidar_min_range'] >= p['lidar_max_range']:
             raise SimConfigError('lidar_min_range must be below lidar_max_range')
         if p['lidar_min_elevation_deg'] > p['lidar_max_elevation_deg']:
@@ -177,6 +198,9 @@ class HuskySimNode(Node):
         self._scan_period = 1.0 / p['lidar_rate_hz']
         self._next_odom = self.world.time
         self._next_scan = self.world.time
+        self._imu_period = 1.0 / p['imu_rate_hz']
+        self._next_imu = self.world.time
+        self._imu_velocity: Optional[tuple[float, np.ndarray]] = None  # (time, world v)
         self._last_clock = -1.0
         self._tipped = False
         self._chassis_contact = False
@@ -192,7 +216,11 @@ class HuskySimNode(Node):
         self._next_status = self._start_wall
 
         self._odom_pub = self.create_publisher(Odometry, 'odom', 10)
+        self._truth_pub = self.create_publisher(Odometry, 'sim/ground_truth', 10)
+        self._imu_pub = self.create_publisher(Imu, 'imu', qos_profile_sensor_data)
         self._points_pub = self.create_publisher(PointCloud2, 'points', qos_profile_sensor_data)
+        self._points_odom_pub = self.create_publisher(PointCloud2, 'points_odom',
+                                                      qos_profile_sensor_data)
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', 10)
         self._status_pub = self.create_publisher(DiagnosticArray, 'sim/status', 10)
         if p['twist_stamped']:
@@ -251,6 +279,9 @@ class HuskySimNode(Node):
             if now >= self._next_odom - 1e-9:
                 self._next_odom = max(self._next_odom + self._odom_period, now)
                 self._publish_odom()
+            if self._p['publish_imu'] and now >= self._next_imu - 1e-9:
+                self._next_imu = max(self._next_imu + self._imu_period, now)
+                self._publish_imu()
             if now >= self._next_scan - 1e-9:
                 self._next_scan = max(self._next_scan + self._scan_period, now)
                 self._publish_scan()
@@ -286,26 +317,55 @@ class HuskySimNode(Node):
         x, y, z, roll, pitch, yaw = self.world.base_link_pose()
         linear, angular = self.world.base_velocity()
         rotation_t = rotation_matrix(roll, pitch, yaw).T
-        self._odom_pub.publish(make_odometry(
-            sec_to_stamp(self.world.time), self._p['odom_frame_id'], self._p['base_frame_id'],
-            (x, y, z), (roll, pitch, yaw), rotation_t @ linear, rotation_t @ angular))
+        stamp = sec_to_stamp(self.world.time)
+        frames = self._p['odom_frame_id'], self._p['base_frame_id']
+        body_v, body_w = rotation_t @ linear, rotation_t @ angular
+        truth = make_odometry(stamp, *frames, (x, y, z), (roll, pitch, yaw), body_v, body_w)
+        self._truth_pub.publish(truth)
+        if self._p['odom_2d']:
+            self._odom_pub.publish(make_odometry(stamp, *frames, (x, y, 0.0), (0.0, 0.0, yaw),
+                                                 (body_v[0], body_v[1], 0.0),
+                                                 (0.0, 0.0, body_w[2])))
+        else:
+            self._odom_pub.publish(truth)
         self._attitude = (roll, pitch)
         self._check_tip(roll, pitch)
+
+    def _publish_imu(self) -> None:
+        """Publish the IMU at base_link: body rates, specific force R^T (a - g), attitude."""
+        now = self.world.time
+        x, y, z, roll, pitch, yaw = self.world.base_link_pose()
+        linear, angular = self.world.base_velocity()
+        previous = self._imu_velocity
+        accel = np.zeros(3)
+        if previous is not None and now > previous[0]:
+            accel = (linear - previous[1]) / (now - previous[0])  # mean over the IMU period
+        self._imu_velocity = (now, linear)
+        rotation_t = rotation_matrix(roll, pitch, yaw).T
+        specific = rotation_t @ (accel + np.array([0.0, 0.0, GRAVITY]))
+        rpy = (roll, pitch, yaw) if self._p['imu_orientation'] else None
+        self._imu_pub.publish(make_imu(sec_to_stamp(now), self._p['imu_frame_id'], rpy,
+                                       rotation_t @ angular, specific))
 
     def _publish_scan(self) -> None:
         self._publish_clock()
         started = time.perf_counter()
         points = self.lidar.scan(self.world)
-        if self._p['points_in_odom_frame']:
+        in_odom = None
+        if self._p['points_in_odom_frame'] or self._p['publish_points_odom']:
             origin, rotation = self.lidar.sensor_pose(self.world)
-            points = points.astype(np.float64) @ rotation.T + origin
-            frame = self._p['odom_frame_id']
-        else:
-            frame = self._p['lidar_frame_id']
+            in_odom = points.astype(np.float64) @ rotation.T + origin
         elapsed_ms = 1e3 * (time.perf_counter() - started)
         self._scan_ms.append(elapsed_ms)
         self._scan_ms_all.append(elapsed_ms)
-        self._points_pub.publish(xyz_to_cloud(points, frame, sec_to_stamp(self.world.time)))
+        stamp = sec_to_stamp(self.world.time)
+        if self._p['points_in_odom_frame']:
+            self._points_pub.publish(xyz_to_cloud(in_odom, self._p['odom_frame_id'], stamp))
+        else:
+            self._points_pub.publish(xyz_to_cloud(points, self._p['lidar_frame_id'], stamp))
+        if self._p['publish_points_odom']:
+            self._points_odom_pub.publish(xyz_to_cloud(in_odom, self._p['odom_frame_id'],
+                                                       stamp))
 
     def _check_tip(self, roll: float, pitch: float) -> None:
         contact = self.world.chassis_touches_ground()
