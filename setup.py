@@ -44,11 +44,11 @@ setup(
     name=PACKAGE,
     version='0.1.0',
     packages=find_packages(exclude=['test']),
-    package_data={PACKAGE: ['config/*.yaml', 'data/*.npz']},
+    package_data={PACKAGE: ['config/*.yaml', 'config/*.rviz', 'data/*.npz']},
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
         ('share/' + PACKAGE, ['package.xml']),
-        ('share/' + PACKAGE + '/config', glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/config', glob('config/*.yaml') + glob('config/*.rviz')),
         ('share/' + PACKAGE + '/launch', glob('launch/*.py')),
     ],
     python_requires='>=3.10',

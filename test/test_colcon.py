@@ -29,6 +29,7 @@ def test_colcon_build_and_installed_entry_point(tmp_path):
     share = prefix / 'share' / 'uneven_planner'
     assert (share / 'package.xml').is_file()
     assert (share / 'config' / 'planner.yaml').is_file()
+    assert (share / 'config' / 'uneven_planner.rviz').is_file()
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
             / 'uneven_planner').is_file()
     lib = prefix / 'lib' / 'uneven_planner'

@@ -175,14 +175,14 @@ def _cmd_soak(args: argparse.Namespace) -> None:
 
 
 def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out: str,
-             plot: str | None, bag: str | None) -> dict:
+             plot: str | None, bag: str | None, sim_overrides: dict | None = None) -> dict:
     from uneven_planner.ros.sim_run import run_sim, SimRun
     out_dir = os.path.dirname(os.path.abspath(out))
     if bag and os.path.exists(bag):
         raise UserError(f'--bag {bag} already exists; rosbag2 writes a new folder')
     run = SimRun(terrain_file=terrain, start=tuple(start), goal=tuple(goal), timeout_s=timeout,
                  use_stability=use_stability, bag_dir=bag,
-                 log_dir=os.path.join(out_dir, 'logs'))
+                 log_dir=os.path.join(out_dir, 'logs'), sim_overrides=sim_overrides or {})
     report = run_sim(run)
     write_json(out, report)
     if plot:
@@ -202,8 +202,11 @@ def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out
 def _cmd_sim(args: argparse.Namespace) -> None:
     from uneven_planner.core.terrain_file import load_terrain
     load_terrain(args.terrain)  # a bad file is a one-line error before any process starts
+    sim_overrides = {'odom_2d': True} if args.odom_2d else {}
+    if args.no_imu:
+        sim_overrides['publish_imu'] = False
     _run_sim(args.terrain, args.start, args.goal, args.timeout, not args.no_stability,
-             args.out, args.plot, args.bag)
+             args.out, args.plot, args.bag, sim_overrides)
 
 
 def _cmd_demo(args: argparse.Namespace) -> None:
@@ -300,6 +303,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, metavar='REPORT.json')
     p.add_argument('--plot', default=None, metavar='REPORT.png')
     p.add_argument('--bag', default=None, metavar='DIR', help='record the topics (mcap)')
+    p.add_argument('--odom-2d', action='store_true',
+                   help='the sim publishes 2-D odometry (z, roll, pitch zero) as a real base')
+    p.add_argument('--no-imu', action='store_true', help='the sim publishes no IMU')
     p.set_defaults(func=_cmd_sim)
 
     p = sub.add_parser('demo', help='`sim` on the bundled default terrain (hazard between '

@@ -41,7 +41,13 @@ from uneven_planner.nav.odometry import OdomState
 from uneven_planner.nav.transforms import quat_to_matrix, rotation_matrix
 
 ODOM_2D_MODES = ('auto', 'true', 'false')
-SOURCES = ('odometry', 'imu', 'terrain', 'held', 'level')
+SOURCES = {  # where the last z, roll, pitch came from: what the node logs and reports
+    'odometry': 'the odometry (3-D)',
+    'imu': 'the IMU (roll, pitch) and the pose model on the fitted terrain (z)',
+    'terrain': 'the pose model on the fitted terrain (no recent IMU sample)',
+    'held': 'the last terrain estimate (the robot is outside the fitted patch)',
+    'level': 'none yet: level and z = 0 until the first terrain fit',
+}
 
 
 @dataclass(frozen=True)
@@ -183,7 +189,7 @@ class AttitudeEstimator:
 
     def set_terrain(self, terrain: Optional[FourierTerrain]) -> None:
         """Use this fitted patch for the pose model from now on (None: keep the last)."""
-        if terrain is not None:
+        if terrain is not None and (self._terrain is None or terrain is not self._terrain[0]):
             self._terrain = (terrain, self._prepare(terrain))
 
     def planar(self, state: OdomState) -> bool:

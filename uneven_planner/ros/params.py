@@ -17,11 +17,12 @@ class ParamSpec:
     description: str
     low: Optional[float] = None
     high: Optional[float] = None
+    dynamic_typing: bool = False  # accept any type (e.g. true as well as 'true')
 
     def descriptor(self) -> ParameterDescriptor:
         """Return the read-only ParameterDescriptor, with a range where one is given."""
         descriptor = ParameterDescriptor(name=self.name, description=self.description,
-                                         read_only=True)
+                                         read_only=True, dynamic_typing=self.dynamic_typing)
         if self.low is not None and isinstance(self.default, int) \
                 and not isinstance(self.default, bool):
             descriptor.integer_range = [IntegerRange(

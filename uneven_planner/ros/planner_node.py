@@ -1,11 +1,13 @@
 """planner_node: the rclpy shell around the receding-horizon planner.
 
-Subscribes ``points`` (sensor_msgs/PointCloud2, sensor-data QoS), ``odom`` (nav_msgs/Odometry)
-and ``goal_pose`` (geometry_msgs/PoseStamped); publishes ``plan`` (nav_msgs/Path in the odom
-frame, 6-DoF poses with the predicted z, roll and pitch), ``cmd_vel`` (geometry_msgs/Twist, or
-TwistStamped with ``twist_stamped``), ``~/markers`` (visualization_msgs/MarkerArray: the fitted
-patch coloured by height, the predicted wheel contacts coloured by tip-over margin, the local
-goal) and ``diagnostics`` (diagnostic_msgs/DiagnosticArray).
+Subscribes ``points`` (sensor_msgs/PointCloud2, sensor-data QoS), ``odom`` (nav_msgs/Odometry),
+``goal_pose`` (geometry_msgs/PoseStamped) and, optionally, ``imu`` (sensor_msgs/Imu: roll and
+pitch for 2-D odometry, see :mod:`uneven_planner.nav.attitude`); publishes ``plan``
+(nav_msgs/Path in the odom frame, 6-DoF poses with the predicted z, roll and pitch),
+``cmd_vel`` (geometry_msgs/Twist, or TwistStamped with ``twist_stamped``), ``~/markers``
+(visualization_msgs/MarkerArray: the fitted patch coloured by height, the predicted wheel
+contacts coloured by tip-over margin, the local goal) and ``diagnostics``
+(diagnostic_msgs/DiagnosticArray).
 
 Threads: the executor (SingleThreadedExecutor, main thread) runs the subscriptions and three
 timers on the steady clock (so commands keep coming when sim time stalls): ``cmd_vel`` at
@@ -49,18 +51,20 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from rclpy.time import Time
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import Imu, PointCloud2
 from std_msgs.msg import ColorRGBA
 from uneven_planner.core.planner import Planner, PlannerConfig
 from uneven_planner.core.terrain import height
 from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
 from uneven_planner.nav.cloud_codec import CloudError
 from uneven_planner.nav.receding_horizon import base_extrinsics, CycleReport
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
 from uneven_planner.nav.receding_horizon import Status, warm_up
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
-from uneven_planner.ros.conversions import cloud_to_xyz, make_twist, make_twist_stamped
+from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
+from uneven_planner.ros.conversions import make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
 from uneven_planner.ros.params import ParamSpec
@@ -103,6 +107,14 @@ NODE_PARAMETERS = (
               'plus one on every status change)', 0.1, 60.0),
     ParamSpec('jax_cache_dir', '', 'JAX persistent compilation cache; empty: '
               '~/.cache/uneven_planner/jax, "none": no cache'),
+    ParamSpec('odom_2d', 'auto', '2-D odometry (z, roll, pitch zero): auto (when all three '
+              'are exactly 0), true or false; its z, roll, pitch then come from imu or the '
+              'pose model on the fitted terrain', dynamic_typing=True),
+    ParamSpec('imu_rpy', [0.0, 0.0, 0.0], 'IMU orientation in base_link [roll, pitch, yaw], rad'),
+    ParamSpec('imu_timeout_s', 0.5, 'an IMU sample farther than this from the odometry stamp '
+              'is not used (the pose model is), s', 0.01, 10.0),
+    ParamSpec('imu_gravity_time_constant_s', 0.5, 'low-pass of the accelerometer of an IMU '
+              'without orientation, s', 0.01, 10.0),
 )
 
 RECEDING_DESCRIPTIONS = {
@@ -248,7 +260,8 @@ def usage() -> str:
         '',
         'Receding-horizon planner on uneven terrain (bi-level trajectory optimisation).',
         'Subscribes points (sensor_msgs/PointCloud2, sensor-data QoS), odom (nav_msgs/Odometry)',
-        'and goal_pose (geometry_msgs/PoseStamped); publishes plan (nav_msgs/Path), cmd_vel',
+        'goal_pose (geometry_msgs/PoseStamped) and imu (sensor_msgs/Imu, optional: roll and',
+        'pitch of 2-D odometry); publishes plan (nav_msgs/Path), cmd_vel',
         '(geometry_msgs/Twist, TwistStamped with twist_stamped:=true), ~/markers',
         '(visualization_msgs/MarkerArray) and diagnostics (diagnostic_msgs/DiagnosticArray).',
         "Logs 'planner ready' once the JAX functions are compiled; run with",
@@ -327,6 +340,12 @@ class PlannerNode(Node):
             raise PlannerNodeError(str(error)) from None
         tracking = {spec.name.split('.', 1)[1]: p[spec.name] for spec in TRACKING_PARAMETERS}
         self.planner = Planner(planner_config, vehicle)
+        try:
+            self._attitude = AttitudeEstimator(
+                vehicle, str(p['odom_2d']), planner_config.pose_model, p['imu_rpy'],
+                p['imu_timeout_s'], p['imu_gravity_time_constant_s'], self.planner.prepare)
+        except ValueError as error:
+            raise PlannerNodeError(str(error)) from None
         self._tracking = tracking
         self.rh = RecedingHorizonPlanner(self.planner, vehicle, receding, tracking)
         self._ready = threading.Event()
@@ -357,6 +376,7 @@ class PlannerNode(Node):
         self._cmd_pub = self.create_publisher(twist_type, 'cmd_vel', 10)
         self.create_subscription(PointCloud2, 'points', self._on_cloud, qos_profile_sensor_data)
         self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(Imu, 'imu', self._on_imu, qos_profile_sensor_data)
         self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(1.0 / p['control_rate_hz'], self._on_control, clock=steady)
@@ -423,8 +443,19 @@ class PlannerNode(Node):
             self._counts['odom_dropped'] += 1
             self._warn('odom_malformed', f'dropped malformed odometry: {error}')
             return
+        source = self._attitude.source
+        state = self._attitude.complete(state)  # z, roll, pitch of 2-D odometry: nav.attitude
+        if self._attitude.source != source:
+            self.get_logger().info(f'odometry z, roll, pitch: {SOURCES[self._attitude.source]}')
         self.rh.on_odom(state, state.stamp)
         self._odom_wall = time.monotonic()
+
+    def _on_imu(self, msg: Imu) -> None:
+        """Pass the IMU's attitude to the estimator that completes 2-D odometry."""
+        try:
+            self._attitude.on_imu(imu_to_sample(msg))
+        except ValueError as error:
+            self._warn('imu_malformed', f'dropped IMU sample: {error}')
 
     def _on_goal(self, msg: PoseStamped) -> None:
         """Take a goal in the odom frame (or base frame, or any frame tf2 knows)."""
@@ -541,6 +572,7 @@ class PlannerNode(Node):
             'startup_s': _fmt(self._startup_s, 2),
             'warmup_s': _fmt(self._warmup_s, 2),
             'goal': 'none' if goal is None else f'{goal[0]:.2f},{goal[1]:.2f}',
+            'attitude_source': self._attitude.source,
         }
         if report is not None:
             values.update({
@@ -571,6 +603,7 @@ class PlannerNode(Node):
         report = warm_up(self.planner, self.rh.vehicle, self.rh.config, self._tracking)
         if self._p['publish_markers']:
             self._patch_heights(report.terrain)
+        self._attitude.warm_up(report.terrain)
         self._warmup_s = time.monotonic() - started
 
     def _planning_loop(self) -> None:
@@ -643,6 +676,7 @@ class PlannerNode(Node):
 
     def _after_cycle(self, report: CycleReport) -> None:
         """Publish the plan and markers of a cycle that planned; log status changes."""
+        self._attitude.set_terrain(report.terrain)  # the pose model's patch for 2-D odometry
         if report.latency_s > 0.0:
             self._last_plan_report = report
             self._publish_diagnostics()  # one per replan, with its latency

@@ -14,9 +14,10 @@ import rclpy
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import Imu, PointCloud2
 
 from uneven_planner.nav.stats import RateMeter
+from uneven_planner.nav.transforms import quat_to_rpy
 from uneven_planner.ros.conversions import odometry_to_state, stamp_to_sec
 
 MAX_PLAN_SNAPSHOTS = 60
@@ -25,7 +26,8 @@ REST_HOLD_S = 1.0  # sim seconds at rest near the goal to count as reached
 GOAL_RESEND_S = 2.0  # wall seconds between goal re-sends while the planner ignores it
 
 TOPIC_TYPES = {
-    'odom': Odometry, 'points': PointCloud2, 'plan': Path, 'cmd_vel': Twist,
+    'odom': Odometry, 'sim/ground_truth': Odometry, 'imu': Imu, 'points': PointCloud2,
+    'plan': Path, 'cmd_vel': Twist,
     'goal_pose': PoseStamped, 'sim/status': DiagnosticArray, 'diagnostics': DiagnosticArray,
     '/clock': Clock,
 }
@@ -49,6 +51,7 @@ class SimMonitor(Node):
         self._status_counts: dict[str, int] = {}
         self._planner_status = ''
         self._planner_ready = False
+        self.attitude_sources: set[str] = set()  # where the planner took z, roll, pitch from
         self._plans: list[dict] = []
         self._plan_count = 0
         self._clock = 0.0
@@ -57,7 +60,8 @@ class SimMonitor(Node):
         self._rest_since: Optional[float] = None
         self._goal_sent_wall: Optional[float] = None
         self._goal_msg: Optional[PoseStamped] = None
-        self.create_subscription(Odometry, 'odom', self._on_odom, reliable)
+        # The sim's exact pose: odom may be 2-D (z, roll, pitch zero) as on a real base.
+        self.create_subscription(Odometry, 'sim/ground_truth', self._on_odom, reliable)
         self.create_subscription(Clock, '/clock', self._on_clock, reliable)
         self.create_subscription(DiagnosticArray, 'sim/status', self._on_sim_status, reliable)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, reliable)
@@ -119,6 +123,8 @@ class SimMonitor(Node):
             reason = values.get('status', status.message)
             self._planner_status = reason
             self._planner_ready = self._planner_ready or values.get('ready') == 'true'
+            if values.get('ready') == 'true' and 'attitude_source' in values:
+                self.attitude_sources.add(values['attitude_source'])
             cycle = values.get('cycle')
             try:
                 cycle_no = int(cycle) if cycle is not None else None
@@ -139,8 +145,12 @@ class SimMonitor(Node):
         if len(msg.poses) == 0:
             return
         xy = [(p.pose.position.x, p.pose.position.y) for p in msg.poses]
+        rpy = [quat_to_rpy((p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
+                            p.pose.orientation.w)) for p in msg.poses]
         snap = {'t': stamp_to_sec(msg.header.stamp), 'x': [p[0] for p in xy],
-                'y': [p[1] for p in xy]}
+                'y': [p[1] for p in xy], 'z': [p.pose.position.z for p in msg.poses],
+                'roll': [a[0] for a in rpy], 'pitch': [a[1] for a in rpy],
+                'stamps': [stamp_to_sec(p.header.stamp) for p in msg.poses]}
         if len(self._plans) >= MAX_PLAN_SNAPSHOTS:
             self._plans = self._plans[::2]
         self._plans.append(snap)

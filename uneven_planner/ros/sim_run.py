@@ -47,6 +47,7 @@ class SimRun:
     sim_params: Optional[str] = None
     planner_params: Optional[str] = None
     planner_overrides: dict = field(default_factory=dict)
+    sim_overrides: dict = field(default_factory=dict)
     bag_dir: Optional[str] = None
     log_dir: Optional[str] = None
 
@@ -128,6 +129,7 @@ def run_sim(run: SimRun) -> dict:
 
     sim_overrides = {'terrain_file': os.path.abspath(terrain_file),
                      'start_pose': [float(v) for v in run.start]}
+    sim_overrides.update(run.sim_overrides)
     planner_overrides = {'use_sim_time': True, 'use_stability': run.use_stability}
     planner_overrides.update(run.planner_overrides)
     children = []
@@ -234,4 +236,5 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
                      'tipover_min_deg': theta.min(axis=1).tolist() if len(theta) else []},
         'plans': monitor.plan_snapshots(),
         'planner_status': monitor.status_counts(),
+        'attitude_sources': sorted(monitor.attitude_sources),
     }
