@@ -15,8 +15,11 @@ the map at it. :class:`AttitudeEstimator` completes such odometry before the pla
 
 Limits, without an IMU: the attitude comes from a map built with earlier attitudes, so the
 start is taken as level (a robot started on a slope maps the world tilted by that slope), and
-errors of the fit carry forward slowly. Outside the fitted patch (or before the first fit)
-the last terrain estimate is held. With an IMU the margins follow gravity, not the map.
+map and attitude feed each other (through the clouds and the footprint put into the map):
+measured on a hill course with up to 6 deg of roll, the plans' roll was off by the start's
+1.5 deg and their pitch p95 by 2.9 to 9.2 deg over three runs, against 0.3 / 0.5 deg with an
+IMU. Outside the fitted patch (or before the first fit) the last terrain estimate is held.
+With an IMU the margins follow gravity, not the map: use one.
 
 Odometry is 2-D when ``mode`` says so ('true'), or in 'auto' mode when its z, roll and pitch
 are all exactly zero (what a 2-D localisation publishes; a 3-D one never does exactly).

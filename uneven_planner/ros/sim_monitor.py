@@ -150,6 +150,7 @@ class SimMonitor(Node):
         snap = {'t': stamp_to_sec(msg.header.stamp), 'x': [p[0] for p in xy],
                 'y': [p[1] for p in xy], 'z': [p.pose.position.z for p in msg.poses],
                 'roll': [a[0] for a in rpy], 'pitch': [a[1] for a in rpy],
+                'yaw': [a[2] for a in rpy],
                 'stamps': [stamp_to_sec(p.header.stamp) for p in msg.poses]}
         if len(self._plans) >= MAX_PLAN_SNAPSHOTS:
             self._plans = self._plans[::2]
