@@ -343,7 +343,8 @@ class PlannerNode(Node):
         try:
             self._attitude = AttitudeEstimator(
                 vehicle, str(p['odom_2d']), planner_config.pose_model, p['imu_rpy'],
-                p['imu_timeout_s'], p['imu_gravity_time_constant_s'], self.planner.prepare)
+                p['imu_timeout_s'], p['imu_gravity_time_constant_s'],
+                prepare=self.planner.prepare)
         except ValueError as error:
             raise PlannerNodeError(str(error)) from None
         self._tracking = tracking
