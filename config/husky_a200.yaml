@@ -2,7 +2,9 @@
 # after planner.yaml, whose other values stay:
 #   planner_node --ros-args -r __ns:=/a200_0000 \
 #     --params-file config/planner.yaml --params-file config/husky_a200.yaml \
-#     -r odom:=platform/odom/filtered -r points:=sensors/lidar3d_0/points
+#     -r odom:=platform/odom/filtered -r points:=sensors/lidar3d_0/points \
+#     -r imu:=sensors/imu_0/data
+# (its 2-D odometry gets roll and pitch from the IMU: odom_2d auto, docs/ros_real_husky_rviz.md)
 # Geometry and limits of Clearpath's a200 controller (wheel radius 0.1651 m, wheel separation
 # 0.555 m, angular velocity and acceleration limits 1.0 rad/s and 1.0 rad/s^2), not the PyBullet
 # URDF's (0.17775 m wheels, 0.5708 m track) that planner.yaml and the simulator use.

@@ -33,6 +33,8 @@ def test_defaults_build_and_tuning_parameters_are_dynamic():
     ('method', 'adam', 'method must be one of gd, cem'),
     ('patch_margin', 8.0, 'patch_margin must be in [0, patch_radius)'),
     ('lidar_xyz', [0.0, 1.0], 'lidar_xyz must be three finite numbers'),
+    ('odom_2d', 'sometimes', 'odom_2d must be one of auto, true, false'),
+    ('imu_rpy', [0.0, 1.0], 'imu_rpy must be three finite numbers'),
 ])
 def test_invalid_values_give_one_line_errors(name, value, words):
     with pytest.raises(ValueError) as error:

@@ -23,12 +23,14 @@ class ParamSpec:
     high: Optional[float] = None
     dynamic: bool = False
     choices: tuple[str, ...] = ()
+    dynamic_typing: bool = False  # accept any type (e.g. true as well as 'true')
 
     def descriptor(self) -> ParameterDescriptor:
         """Return the ParameterDescriptor: range or choices, read-only unless dynamic."""
         when = 'changeable at run time' if self.dynamic else 'read-only: set at start-up'
         descriptor = ParameterDescriptor(name=self.name, read_only=not self.dynamic,
-                                         description=f'{self.description} ({when})')
+                                         description=f'{self.description} ({when})',
+                                         dynamic_typing=self.dynamic_typing)
         if self.choices:
             descriptor.additional_constraints = 'one of: ' + ', '.join(self.choices)
         if self.low is not None and isinstance(self.default, int) \

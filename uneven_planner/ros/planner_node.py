@@ -1,11 +1,13 @@
 """planner_node: the managed (lifecycle) rclpy shell around the receding-horizon planner.
 
 Subscribes ``points`` (sensor_msgs/PointCloud2, sensor-data QoS), ``odom`` (nav_msgs/Odometry),
-``goal_pose`` (geometry_msgs/PoseStamped) and ``~/stop`` (std_msgs/Empty; the std_srvs/Trigger
-service ``~/stop`` does the same); publishes ``plan`` (nav_msgs/Path in the odom frame, 6-DoF
-poses with the predicted z, roll and pitch), ``cmd_vel`` (geometry_msgs/Twist, or TwistStamped
-with ``twist_stamped``), ``~/markers`` (:mod:`uneven_planner.ros.markers`) and ``diagnostics``
-(:mod:`uneven_planner.ros.diagnostics`). Parameters: :mod:`uneven_planner.ros.planner_params`.
+``goal_pose`` (geometry_msgs/PoseStamped), optionally ``imu`` (sensor_msgs/Imu: roll and pitch
+for 2-D odometry, see :mod:`uneven_planner.nav.attitude`) and ``~/stop`` (std_msgs/Empty; the
+std_srvs/Trigger service ``~/stop`` does the same); publishes ``plan`` (nav_msgs/Path in the
+odom frame, 6-DoF poses with the predicted z, roll and pitch), ``cmd_vel``
+(geometry_msgs/Twist, or TwistStamped with ``twist_stamped``), ``~/markers``
+(:mod:`uneven_planner.ros.markers`) and ``diagnostics`` (:mod:`uneven_planner.ros.diagnostics`).
+Parameters: :mod:`uneven_planner.ros.planner_params`.
 
 Lifecycle: configure reads the parameters, builds the planner and compiles every JAX function
 (``receding_horizon.warm_up``, from the persistent cache when it holds them); activate starts
@@ -62,16 +64,18 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.signals import SignalHandlerOptions
-from sensor_msgs.msg import PointCloud2
+from sensor_msgs.msg import Imu, PointCloud2
 from std_msgs.msg import Empty
 from std_srvs.srv import Trigger
 from uneven_planner.core.planner import Planner
+from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
 from uneven_planner.nav.cloud_codec import CloudError
 from uneven_planner.nav.receding_horizon import CycleReport
 from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner, Status, warm_up
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.ros import diagnostics, markers
-from uneven_planner.ros.conversions import cloud_to_xyz, make_twist, make_twist_stamped
+from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
+from uneven_planner.ros.conversions import make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
 from uneven_planner.ros.frames import Frames, WorldGoal
@@ -133,6 +137,7 @@ class PlannerNode(LifecycleNode):
         self.failed: Optional[str] = None
         self.finished = False
         self.rh: Optional[RecedingHorizonPlanner] = None
+        self._attitude: Optional[AttitudeEstimator] = None  # completes 2-D odometry
         self._settings: Optional[Settings] = None
         self._p = self._values
         self._pending: Optional[Settings] = None
@@ -193,12 +198,14 @@ class PlannerNode(LifecycleNode):
             planner = Planner(settings.planner, settings.vehicle)
             rh = RecedingHorizonPlanner(planner, settings.vehicle, settings.receding,
                                         settings.tracking)
+            attitude = AttitudeEstimator(**settings.attitude, prepare=planner.prepare)
             started = time.monotonic()
             self._status = Status('starting', 'compiling the planner')
-            if not self._compile(planner, settings):
+            if not self._compile(planner, attitude, settings):
                 return self._refuse(self.failed or 'configure interrupted')
             self._warmup_s = time.monotonic() - started
             self.rh, self._settings, self._p = rh, settings, settings.values
+            self._attitude = attitude
             self.frames = Frames(self, settings.values['odom_frame_id'],
                                  settings.values['base_frame_id'],
                                  settings.values['lidar_frame_id'], settings.lidar, rh.pose_at)
@@ -213,7 +220,7 @@ class PlannerNode(LifecycleNode):
         self._publish_diagnostics()
         return SUCCESS
 
-    def _compile(self, planner: Planner, settings: Settings) -> bool:
+    def _compile(self, planner: Planner, attitude: AttitudeEstimator, settings: Settings) -> bool:
         """Run the warm-up in a thread that a stop request abandons; False if it did not end."""
         outcome: dict[str, Any] = {}
 
@@ -224,6 +231,7 @@ class PlannerNode(LifecycleNode):
                 if settings.values['publish_markers']:
                     markers.patch_heights(report.terrain, settings.receding.patch_radius,
                                           settings.values['marker_spacing'])
+                attitude.warm_up(report.terrain)
             except Exception as error:  # noqa: B902 - any failure here means no planner
                 outcome['error'] = (f'planner warm-up failed: {type(error).__name__}: '
                                     f'{error}\n' + traceback.format_exc())
@@ -264,6 +272,8 @@ class PlannerNode(LifecycleNode):
                 PointCloud2, 'points', self._on_cloud, qos_profile_sensor_data)),
             (self.destroy_subscription, self.create_subscription(
                 Odometry, 'odom', self._on_odom, qos_profile_sensor_data)),
+            (self.destroy_subscription, self.create_subscription(
+                Imu, 'imu', self._on_imu, qos_profile_sensor_data)),
             (self.destroy_subscription, self.create_subscription(
                 PoseStamped, 'goal_pose', self._on_goal, 10)),
             (self.destroy_subscription, self.create_subscription(
@@ -354,7 +364,7 @@ class PlannerNode(LifecycleNode):
         for destroy, entity in self._entities:
             destroy(entity)
         self._entities = []
-        self.rh = self.frames = None
+        self.rh = self.frames = self._attitude = None
 
     def close(self) -> None:
         """Shut down from whatever state the node is in (a signal, the end of main)."""
@@ -493,8 +503,22 @@ class PlannerNode(LifecycleNode):
         elif problem is None and self._clock_problem is not None:
             self.get_logger().info('odometry and this node now agree on the clock')
         self._clock_problem = problem
+        source = self._attitude.source
+        state = self._attitude.complete(state)  # z, roll, pitch of 2-D odometry: nav.attitude
+        if self._attitude.source != source:
+            self.get_logger().info(f'odometry z, roll, pitch: {SOURCES[self._attitude.source]}')
         self.rh.on_odom(state, state.stamp)
         self._odom_wall = time.monotonic()
+
+    @_guarded('imu callback')
+    def _on_imu(self, msg: Imu) -> None:
+        """Pass the IMU's attitude to the estimator that completes 2-D odometry."""
+        if not self._active:
+            return
+        try:
+            self._attitude.on_imu(imu_to_sample(msg))
+        except ValueError as error:
+            self._warn('imu_malformed', f'dropped IMU sample: {error}')
 
     @_guarded('goal callback')
     def _on_goal(self, msg: PoseStamped) -> None:
@@ -617,6 +641,7 @@ class PlannerNode(LifecycleNode):
             'warmup_s': diagnostics.fmt(self._warmup_s, 2),
             'goal': 'none' if goal is None else f'{goal[0]:.2f},{goal[1]:.2f}',
             'clock': self._clock_problem or 'ok',
+            'attitude_source': self._attitude.source if self._attitude is not None else 'none',
         }
         if self._last_plan_report is not None:
             values.update(diagnostics.report_values(self._last_plan_report))
@@ -704,6 +729,7 @@ class PlannerNode(LifecycleNode):
 
     def _after_cycle(self, report: CycleReport) -> None:
         """Publish the plan and markers of a cycle that planned."""
+        self._attitude.set_terrain(report.terrain)  # the pose model's patch for 2-D odometry
         if report.latency_s > 0.0:
             self._last_plan_report = report
             self._publish_diagnostics()  # one per replan, with its latency

@@ -18,6 +18,7 @@ from typing import Any, Iterable, Mapping, Sequence
 from uneven_planner.core.planner import METHODS, PlannerConfig
 from uneven_planner.core.pose import MODELS
 from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.attitude import AttitudeEstimator
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig
 from uneven_planner.nav.tracking import TrackingController
 from uneven_planner.nav.transforms import Extrinsics
@@ -54,6 +55,14 @@ NODE_PARAMETERS = (
               'plus one on every status change)', 0.1, 60.0, dynamic=True),
     ParamSpec('jax_cache_dir', '', 'JAX persistent compilation cache; empty: '
               '~/.cache/uneven_planner/jax, "none": no cache'),
+    ParamSpec('odom_2d', 'auto', '2-D odometry (z, roll, pitch zero): auto (when all three '
+              'are exactly 0), true or false; its z, roll, pitch then come from imu or the '
+              'pose model on the fitted terrain', dynamic_typing=True),
+    ParamSpec('imu_rpy', [0.0, 0.0, 0.0], 'IMU orientation in base_link [roll, pitch, yaw], rad'),
+    ParamSpec('imu_timeout_s', 0.5, 'an IMU sample farther than this from the odometry stamp '
+              'is not used (the pose model is), s', 0.01, 10.0),
+    ParamSpec('imu_gravity_time_constant_s', 0.5, 'low-pass of the accelerometer of an IMU '
+              'without orientation, s', 0.01, 10.0),
 )
 
 # name: (description, low, high, dynamic); a bare string is a description (read-only).
@@ -208,6 +217,7 @@ class Settings:
     vehicle: Vehicle
     planner: PlannerConfig
     tracking: Mapping[str, float]
+    attitude: Mapping[str, Any]  # AttitudeEstimator's arguments (2-D odometry), checked
 
 
 def _triple(value: Sequence[float], name: str) -> tuple[float, float, float]:
@@ -240,7 +250,12 @@ def build_settings(values: Mapping[str, Any]) -> Settings:
     tracking = {spec.name.split('.', 1)[1]: float(values[spec.name])
                 for spec in TRACKING_PARAMETERS}
     TrackingController(**dict(tracking, goal_tolerance=receding.goal_tolerance))
-    return Settings(dict(values), lidar, receding, vehicle, planner, tracking)
+    attitude = {'vehicle': vehicle, 'mode': str(values['odom_2d']),
+                'model': planner.pose_model, 'imu_rpy': values['imu_rpy'],
+                'imu_timeout_s': values['imu_timeout_s'],
+                'gravity_time_constant_s': values['imu_gravity_time_constant_s']}
+    AttitudeEstimator(**attitude)  # raises ValueError naming the parameter
+    return Settings(dict(values), lidar, receding, vehicle, planner, tracking, attitude)
 
 
 def unknown_names(names: Iterable[str]) -> list[str]:
@@ -256,7 +271,8 @@ def usage() -> str:
         '',
         'Receding-horizon planner on uneven terrain (bi-level trajectory optimisation), a',
         'managed (lifecycle) node. Subscribes points (sensor_msgs/PointCloud2, sensor-data',
-        'QoS), odom (nav_msgs/Odometry), goal_pose (geometry_msgs/PoseStamped) and ~/stop',
+        'QoS), odom (nav_msgs/Odometry), goal_pose (geometry_msgs/PoseStamped), imu',
+        '(sensor_msgs/Imu, optional: roll and pitch of 2-D odometry) and ~/stop',
         '(std_msgs/Empty; also the std_srvs/Trigger service ~/stop); publishes plan',
         '(nav_msgs/Path), cmd_vel (geometry_msgs/Twist, TwistStamped with twist_stamped:=true),',
         '~/markers (visualization_msgs/MarkerArray) and diagnostics.',
