@@ -365,6 +365,7 @@ class PlannerNode(LifecycleNode):
             destroy(entity)
         self._entities = []
         self.rh = self.frames = self._attitude = None
+        self._odom_wall = -math.inf
 
     def close(self) -> None:
         """Shut down from whatever state the node is in (a signal, the end of main)."""
@@ -641,7 +642,7 @@ class PlannerNode(LifecycleNode):
             'warmup_s': diagnostics.fmt(self._warmup_s, 2),
             'goal': 'none' if goal is None else f'{goal[0]:.2f},{goal[1]:.2f}',
             'clock': self._clock_problem or 'ok',
-            'attitude_source': self._attitude.source if self._attitude is not None else 'none',
+            'attitude_source': self._attitude_source(),
         }
         if self._last_plan_report is not None:
             values.update(diagnostics.report_values(self._last_plan_report))
@@ -652,6 +653,12 @@ class PlannerNode(LifecycleNode):
         self._diag_pub.publish(diagnostics.diagnostic_array(
             self.get_name(), status.reason, message, values, self._stamp(),
             clock_problem=self._clock_problem is not None))
+
+    def _attitude_source(self) -> str:
+        """Return where odometry's z, roll, pitch come from; 'none' before any odometry."""
+        if self._attitude is None or self._odom_wall == -math.inf:
+            return 'none'
+        return self._attitude.source
 
     @_guarded('map update timer')
     def _ingest_cloud(self) -> None:

@@ -123,7 +123,7 @@ class SimMonitor(Node):
             reason = values.get('status', status.message)
             self._planner_status = reason
             self._planner_ready = self._planner_ready or values.get('ready') == 'true'
-            if values.get('ready') == 'true' and 'attitude_source' in values:
+            if values.get('ready') == 'true' and values.get('attitude_source', 'none') != 'none':
                 self.attitude_sources.add(values['attitude_source'])
             cycle = values.get('cycle')
             try:
