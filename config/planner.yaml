@@ -13,7 +13,7 @@ planner_node:
     lidar_rpy: [0.0, 0.0, 0.0]      # LiDAR orientation in base_link, rad, R = Rz Ry Rx
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
     control_rate_hz: 25.0           # cmd_vel rate, steady clock (20 at least)
-    replan_period_s: 1.0            # ROS-time s between cycles (check inputs, re-plan if due)
+    replan_period_s: 0.5            # ROS-time s between cycles (each re-plans)
     map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
     cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time
     max_cloud_points: 500000        # larger clouds are dropped
@@ -25,7 +25,8 @@ planner_node:
     # --- terrain patch and rolling map ---------------------------------------------------
     patch_radius: 7.0               # m, terrain fitted over this disc around the robot (paper)
     num_frequencies: 100            # Fourier frequencies N (paper: 100)
-    patch_margin: 0.6               # m, planning box inscribed in patch_radius - margin
+    patch_margin: 0.6               # m, planning region inside patch_radius - margin
+    region_half_width: 2.0          # m, half width of the region across the travel
     map_cell_size: 0.1              # m, rolling height map cells
     map_keep_radius: 12.0           # m, cells farther from the robot are forgotten
     map_reduce: mean                # mean | max height of a scan's points in a cell
@@ -35,24 +36,31 @@ planner_node:
     goal_check_radius: 1.0          # m, disc around a local goal that must be observed ...
     min_goal_coverage: 0.3          # ... to at least this fraction
     min_progress: 0.25              # m, a local goal must be this much nearer the goal
-    max_goal_slope_deg: 12.0        # steepest fitted slope at a (local) goal
 
     # --- safety --------------------------------------------------------------------------
     odom_timeout_s: 0.5             # older odometry: stop ('stale_odom')
     cloud_timeout_s: 2.0            # no cloud stamped within this: stop ('no_cloud')
     goal_tolerance: 0.3             # m, goal reached ('reached')
-    min_tipover_deg: 10.0           # smallest accepted tip-over margin ahead ('unsafe')
+    min_tipover_deg: 10.0           # smallest accepted tip-over margin ahead and at goals
     max_residual_m: 0.08            # largest accepted four-wheel residual ahead ('unsafe')
     safety_horizon_s: 10.0          # s of each plan that are checked (all of a final plan)
 
     # --- re-planning ---------------------------------------------------------------------
     replan_lead_s: 0.3              # s, least lead: a new plan takes over this long after its
                                     # cycle began (more: the median of recent replan latencies)
-    replan_remaining_s: 10.0        # s, keep a plan to a local goal until this much remains
+    nominal_speed: 0.8              # m/s, plan horizons sized for it (0: fixed 19.8 s)
+    nominal_accel: 0.4              # m/s^2, ramps of that sizing
+    min_horizon_s: 2.0              # s, shortest plan horizon
     max_tracking_error: 0.75        # m, farther from the reference: plan from odometry
     refit_distance: 0.5             # m, re-use the fit this close when no cloud came
     accel_time_constant_s: 0.3      # s, low-pass of the odometry acceleration estimate
     max_start_accel: 1.0            # m/s^2, clip of that estimate
+
+    # --- no dead ends --------------------------------------------------------------------
+    stuck_time_s: 20.0              # s without progress: recover, then end the goal
+    stuck_progress_m: 0.3           # m, what counts as progress
+    recoveries: 1                   # back-offs before the goal ends ('stuck', ...)
+    recovery_distance: 1.0          # m, how far a back-off reverses
 
     # --- trajectory tracking (cmd_vel) ---------------------------------------------------
     tracking:
@@ -105,3 +113,7 @@ planner_node:
     rtol: 0.001                     # gd: relative cost change of the stopping rule
     xtol: 0.02                      # gd: coefficient step of the stopping rule, m
     float32_grid: true              # tabulate the fitted terrain in float32 for the pose solver
+    max_speed: 1.0                  # m/s, the base's top speed (plan limit)
+    max_accel: 1.0                  # m/s^2, largest planned change of speed
+    max_yaw_rate: 1.0               # rad/s, largest planned yaw rate (skid steer)
+    w_limits: 100.0                 # weight of the limit cost (0: the paper's objective)

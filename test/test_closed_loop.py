@@ -52,3 +52,29 @@ def test_sim_reaches_a_goal_beyond_one_patch(tmp_path):
     assert set(report['replan_latency_ms']) == {'p50', 'p95', 'max'}
     assert plot_path.stat().st_size > 10_000
     assert _processes_mentioning(str(terrain)) == []
+
+
+def _pit_terrain(path, radius=1.6, depth=1.2):
+    """Flat 24 m ground with a steep-walled pit (walls ~70 deg) around the origin."""
+    import numpy as np
+    from uneven_planner.core.terrain_file import TerrainGrid
+    xs = np.arange(-12.0, 12.0 + 1e-9, 0.1)
+    gx, gy = np.meshgrid(xs, xs)
+    r = np.hypot(gx, gy)
+    wall = np.clip((radius - r) / 0.4, 0.0, 1.0)
+    save_terrain(path, TerrainGrid.centered(-depth * wall ** 2 * (3 - 2 * wall), 0.1))
+
+
+@pytest.mark.slow
+def test_goal_in_a_steep_pit_stops_at_its_rim_with_a_named_outcome(tmp_path):
+    from uneven_planner.ros.sim_run import run_sim, SimRun
+    terrain = tmp_path / 'pit.npz'
+    _pit_terrain(terrain)
+    report = run_sim(SimRun(terrain_file=str(terrain), start=(-6.0, 0.3, 0.0), goal=(0.0, 0.0),
+                            timeout_s=150.0, log_dir=str(tmp_path / 'logs'),
+                            planner_overrides={'stuck_time_s': 10.0, 'recoveries': 0}))
+    assert report['outcome'] in ('goal_unsafe', 'unreachable'), report['planner_message']
+    assert not report['tipped'] and report['time_s'] < 100.0  # ends well before the timeout
+    assert 1.5 <= report['final_distance_m'] <= 4.0  # at the rim, not in the pit
+    assert report['planner_message']
+    assert _processes_mentioning(str(terrain)) == []

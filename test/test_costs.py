@@ -152,3 +152,29 @@ def test_diagnostics(grid):
 def test_config_rejects_bad_values(kwargs):
     with pytest.raises(ValueError):
         costs.CostConfig(**kwargs)
+
+
+def test_vertical_acceleration_is_the_second_derivative_of_the_ground_height():
+    from uneven_planner.core.pose import surface
+    terrain = fit_patch(make_terrain('hazard', seed=2), (0.0, 0.0))
+    t = np.linspace(0.0, 4.0, 4001)
+    pos = np.column_stack([-2.0 + 0.9 * t + 0.05 * t ** 2, 0.3 * np.sin(t)])
+    vel = np.column_stack([0.9 + 0.1 * t, 0.3 * np.cos(t)])
+    acc = np.column_stack([0.1 * np.ones_like(t), -0.3 * np.sin(t)])
+    z = np.asarray(surface(terrain, jnp.asarray(pos[:, 0]), jnp.asarray(pos[:, 1]))[0])
+    numeric = np.gradient(np.gradient(z, t), t)
+    for ground in (terrain, terrain_grid(terrain)):
+        analytic = np.asarray(costs.vertical_acceleration(ground, jnp.asarray(pos),
+                                                          jnp.asarray(vel), jnp.asarray(acc)))
+        np.testing.assert_allclose(analytic[5:-5], numeric[5:-5], atol=0.02)
+    assert np.max(np.abs(analytic)) > 0.3  # over the hazard it matters
+
+
+def test_vertical_acceleration_lowers_the_margin_over_a_crest():
+    terrain = fit_patch(make_terrain('hazard', seed=2), (0.0, 0.0))
+    xi = tr.initial_guess(BASIS, (-3.5, 0.0), (0.0, 0.0), (0.0, 0.0), (3.5, 0.0))
+    slow = evaluate(xi, BASIS, terrain, VEHICLE, CONFIG)
+    fast = evaluate(xi, BASIS, terrain, VEHICLE, CONFIG, time_scale=2.5)
+    assert float(jnp.max(jnp.abs(fast.vertical_acc))) > 4.0 * float(
+        jnp.max(jnp.abs(slow.vertical_acc)))
+    assert float(fast.limits) > 0.0 and float(slow.limits) == 0.0  # 1.9 m/s is too fast

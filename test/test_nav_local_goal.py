@@ -1,54 +1,61 @@
-"""Local goal choice: the goal inside the patch, else the point towards it, pulled back."""
+"""Local goal choice: the goal when it can be stood on, else the closest safe observed cell."""
 
 import numpy as np
-import pytest
-from uneven_planner.nav.local_goal import choose_local_goal
+
+from uneven_planner.nav.coverage import CoverageGrid
+from uneven_planner.nav.local_goal import CANDIDATES, choose_local_goal
 
 
-def test_goal_inside_the_patch_is_final():
-    xy, final = choose_local_goal((1.0, 1.0), (4.0, 5.0), patch_radius=7.0, margin=1.0)
-    np.testing.assert_allclose(xy, [4.0, 5.0])
-    assert final
+def _coverage(keep=lambda p: np.ones(len(p), dtype=bool)):
+    xs = np.arange(-8.0, 8.0, 0.1) + 0.05
+    gx, gy = np.meshgrid(xs, xs)
+    points = np.column_stack([gx.ravel(), gy.ravel()])
+    return CoverageGrid(points[keep(points)], (0.0, 0.0), 7.0, 0.5)
 
 
-def test_far_goal_is_replaced_by_the_point_at_radius_minus_margin():
-    xy, final = choose_local_goal((1.0, 1.0), (1.0 + 30.0, 1.0 + 40.0), 7.0, 1.0)
-    np.testing.assert_allclose(xy, [1.0 + 3.6, 1.0 + 4.8])
-    assert not final
+def _choose(goal, coverage, judge=None, start=(0.0, 0.0)):
+    calls = []
+
+    def recording(x, y, yaw):
+        calls.append(len(x))
+        if judge is not None:
+            return judge(x, y, yaw)
+        return np.full(len(x), 40.0), np.zeros(len(x))
+
+    local = choose_local_goal(np.asarray(start), np.asarray(goal), coverage, 6.0, recording,
+                              1.0, 0.3, 0.25, 10.0, 0.08)
+    assert calls == [3 * CANDIDATES]  # one fixed shape per cycle
+    return local
 
 
-def test_goal_at_the_robot_is_final():
-    xy, final = choose_local_goal((2.0, 3.0), (2.0, 3.0), 7.0, 1.0)
-    np.testing.assert_allclose(xy, [2.0, 3.0])
-    assert final
+def test_goal_within_reach_in_any_direction_is_final():
+    for angle in np.radians([0.0, 37.0, 135.0, -100.0]):
+        goal = 5.9 * np.array([np.cos(angle), np.sin(angle)])
+        local = _choose(goal, _coverage())
+        assert local.final and np.allclose(local.point, goal)
 
 
-def test_pulled_back_along_the_ray_until_inside():
-    def inside(p):
-        return p[0] <= 2.5
-
-    xy, final = choose_local_goal((0.0, 0.0), (20.0, 0.0), 7.0, 1.0, inside=inside)
-    assert not final and xy[1] == 0.0 and 2.4 < xy[0] <= 2.5
-    xy, final = choose_local_goal((0.0, 0.0), (4.0, 0.0), 7.0, 1.0, inside=inside)
-    assert not final and 2.4 < xy[0] <= 2.5
-    xy, final = choose_local_goal((0.0, 0.0), (2.0, 0.0), 7.0, 1.0, inside=inside)
-    assert final and xy[0] == 2.0
+def test_far_goal_gives_the_observed_cell_nearest_to_it_at_the_patch_edge():
+    local = _choose((20.0, 0.0), _coverage())
+    assert not local.final and local.goal_unsafe is None
+    assert 5.5 <= local.point[0] <= 6.0 and abs(local.point[1]) <= 0.5
+    behind = _choose((-20.0, 5.0), _coverage())
+    assert np.hypot(*behind.point) > 5.5 and behind.point[0] < -5.0
 
 
-def test_nothing_known_on_the_ray_holds_the_robot_position():
-    xy, final = choose_local_goal((1.0, 2.0), (10.0, 2.0), 7.0, 1.0, inside=lambda p: False)
-    np.testing.assert_allclose(xy, [1.0, 2.0])
-    assert not final
+def test_unobserved_ground_is_avoided():
+    local = _choose((20.0, 0.0), _coverage(lambda p: p[:, 0] < 2.0))
+    assert local.point[0] < 2.5 and not local.goal_observed
 
 
-@pytest.mark.parametrize('kwargs', [
-    {'patch_radius': 1.0, 'margin': 1.0},
-    {'patch_radius': 7.0, 'margin': -0.5},
-    {'patch_radius': 7.0, 'margin': 1.0, 'step': 0.0},
-    {'patch_radius': float('nan'), 'margin': 1.0},
-])
-def test_rejects_bad_parameters(kwargs):
-    with pytest.raises(ValueError):
-        choose_local_goal((0.0, 0.0), (5.0, 0.0), **kwargs)
-    with pytest.raises(ValueError):
-        choose_local_goal((0.0, np.nan), (5.0, 0.0), 7.0, 1.0)
+def test_unsafe_goal_gives_the_closest_safe_point_and_says_why():
+    def judge(x, y, yaw):  # nothing within 1 m of (3, 0) can be stood on
+        bad = np.hypot(x - 3.0, y) < 1.0
+        return np.where(bad, 5.0, 40.0), np.where(bad, 0.1, 0.0)
+
+    local = _choose((3.0, 0.0), _coverage(), judge)
+    assert not local.final and local.goal_observed
+    assert 'tip-over margin 5.0' in local.goal_unsafe and 'residual 10.0 cm' in local.goal_unsafe
+    assert 1.0 <= np.hypot(local.point[0] - 3.0, local.point[1]) <= 1.6
+    there = _choose((3.0, 0.0), _coverage(), judge, start=local.point)
+    assert there.point is None and there.goal_unsafe is not None  # nothing safe is closer

@@ -92,7 +92,7 @@ def test_goal_aligned_frame(planner, hazard, plan):
     assert problem.start_pos == pytest.approx((-np.hypot(2.2, 2.2), 0.0))
     half = np.asarray(problem.upper_xy)
     assert np.hypot(*half) == pytest.approx(7.0 - footprint_reach(VEHICLE))
-    assert half[0] > 5.5 and half[1] > 3.0
+    assert half[0] > 6.0 and half[1] == pytest.approx(2.0)
     result = planner.plan(hazard[1], problem, warm=plan, frame=frame)  # warm from the world
     assert result.ok and result.frame == frame
     assert np.hypot(*(result.pos[0] - start)) < 0.01  # the trajectory is in the world
@@ -101,7 +101,7 @@ def test_goal_aligned_frame(planner, hazard, plan):
     np.testing.assert_allclose(local.reshape(2, -1)[:, 0], start, atol=1e-6)
     assert plan_result_to_json(result)['frame'] == pytest.approx(list(frame))
     with pytest.raises(PlanningError):
-        goal_aligned_problem((0.0, 0.0), (0.0, 0.0), (0, 0), (0, 0), (6.6, 0.0))
+        goal_aligned_problem((0.0, 0.0), (0.0, 0.0), (0, 0), (0, 0), (7.1, 0.0))
 
 
 def test_transform_xi_round_trip():
@@ -129,7 +129,7 @@ def test_json_matches_design(plan):
         assert key in payload
     assert payload['min_tipover_angle_deg'] == pytest.approx(
         min(min(r['tipover_deg']) for r in rows))
-    assert set(payload['costs']) == {'kinematic', 'stability', 'total'}
+    assert set(payload['costs']) == {'kinematic', 'stability', 'limits', 'total'}
 
 
 def test_plot_writes_a_png(plan, hazard, tmp_path):
@@ -191,3 +191,50 @@ def test_plan_result_is_frozen(plan):
     assert isinstance(plan, PlanResult)
     with pytest.raises(AttributeError):
         plan.ok = False
+
+
+def test_a_short_horizon_plays_the_same_basis_faster_within_the_limits(planner, hazard):
+    problem = _problem(start_pos=(-3.0, 0.5), goal_pos=(3.0, 0.5), start_vel=(0.6, 0.0),
+                       duration=7.0)
+    result = planner.plan(hazard[1], problem)
+    _assert_meets(result, problem)
+    assert result.times[-1] == pytest.approx(7.0)
+    assert np.allclose(result.vel[0], (0.6, 0.0), atol=1e-3)  # in the plan's seconds
+    speed = np.hypot(*result.vel.T)
+    assert speed.max() <= 1.05 and speed.max() > 0.8  # up to max_speed, not beyond
+    # The accelerations are those of the positions at these times.
+    numeric = np.gradient(result.vel[:, 0], result.times)
+    assert np.max(np.abs(numeric[2:-2] - result.acc[2:-2, 0])) < 0.05
+    # The kept plan re-evaluated on the same terrain gives the same margins.
+    again = planner.evaluate(hazard[1], result)
+    np.testing.assert_allclose(again.theta, result.theta, atol=1e-6)
+
+
+def test_at_rest_margins_judge_standing_not_slope(planner, hazard):
+    margin, residual = planner.at_rest(hazard[1], np.array([-3.5, 0.0]), np.zeros(2),
+                                       np.zeros(2))
+    assert margin.shape == residual.shape == (2,)
+    assert margin[0] > 30.0 and np.all(residual >= 0.0)  # gentle ground
+    assert margin[1] < margin[0]  # the steep hazard midway
+
+
+def test_goal_aligned_region_reaches_six_metres_in_any_direction():
+    for angle in np.radians([0.0, 45.0, 100.0, -160.0]):
+        goal = 6.0 * np.array([np.cos(angle), np.sin(angle)])
+        problem, frame = goal_aligned_problem((0.0, 0.0), (0.0, 0.0), (0, 0), (0, 0),
+                                              tuple(goal), margin=footprint_reach(VEHICLE))
+        assert frame[2] == pytest.approx(angle)
+        assert problem.upper_xy[0] >= 6.0 and problem.upper_xy[1] >= 1.0
+    with pytest.raises(PlanningError, match='beyond the planning region'):
+        goal_aligned_problem((0.0, 0.0), (0.0, 0.0), (0, 0), (0, 0), (6.6, 0.0), margin=0.6)
+
+
+def test_horizon_follows_distance_and_speed():
+    from uneven_planner.core.planner import horizon_duration
+    cruise = horizon_duration(6.0, 0.8, 0.8, 0.4, 19.8)
+    assert cruise == pytest.approx(6.0 / 0.8 + 0.8 / (2 * 0.4))  # cruise, then stop
+    assert horizon_duration(6.0, 0.0, 0.8, 0.4, 19.8) > cruise  # from rest: a ramp more
+    assert horizon_duration(0.1, 0.0, 0.8, 0.4, 19.8) == 2.0  # clipped below
+    assert horizon_duration(60.0, 0.0, 0.8, 0.4, 19.8) == 19.8  # and above
+    short = horizon_duration(0.5, 0.0, 0.8, 0.4, 19.8, shortest=0.1)
+    assert short == pytest.approx(2 * np.sqrt(0.5 / 0.4))  # a triangle

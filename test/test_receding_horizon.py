@@ -8,14 +8,17 @@ import numpy as np
 import pytest
 
 from uneven_planner.core import trajectory
+from uneven_planner.core.planner import transform_xi, WORLD
+from uneven_planner.core.planner_gd import packed, timing
 from uneven_planner.core.planning_problem import PlanningError
 from uneven_planner.core.projection import ProjectionError, Projector
-from uneven_planner.core.terrain import height, height_and_gradient
+from uneven_planner.core.terrain import height
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.nav.receding_horizon import CoverageGrid, footprint_points, PoseHistory
+from uneven_planner.nav.coverage import CoverageGrid
+from uneven_planner.nav.pose_history import footprint_points, PoseHistory, sensor_to_odom
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
-from uneven_planner.nav.receding_horizon import sensor_to_odom, warm_up
 from uneven_planner.nav.transforms import Extrinsics
+from uneven_planner.nav.warm_up import warm_up
 from uneven_planner.sim.terrains import make_terrain
 
 VEHICLE = Vehicle()
@@ -38,39 +41,76 @@ class State:
 class KinematicPlanner:
     """Test double of the planner facade: the minimum-acceleration trajectory, projected.
 
-    Real boundary conditions and box (OSQP), heights from the fitted terrain, flat attitude;
-    ``override`` replaces result fields and ``fail`` raises, to provoke each safety case.
+    Real boundary conditions, horizon and region (OSQP, in the query's frame), heights from
+    the fitted terrain, flat attitude; ``override`` replaces result fields and ``fail``
+    raises, to provoke each safety case; ``recheck`` replaces the margins of a re-checked
+    plan and ``rest(x, y, yaw)`` the at-rest judgement.
     """
 
     def __init__(self, num_steps: int = 100, dt: float = 0.2) -> None:
         self.basis = trajectory.make_basis(num_steps, dt)
         self.projector = Projector(self.basis)
         self.problems = []
+        self.frames = []
         self.warms = []
         self.override = {}
+        self.recheck = None
+        self.rest = None
         self.fail = None
         self.clock = None  # a FakeClock that plan() advances by ``delay``
         self.delay = 0.0
 
-    def plan(self, terrain, problem, warm=None):
+    def plan(self, terrain, problem, warm=None, frame=None):
         self.problems.append(problem)
+        self.frames.append(frame)
         self.warms.append(warm)
         if self.clock is not None:
             self.clock.t += self.delay
         if self.fail is not None:
             raise self.fail
-        b_eq = problem.boundary_constraints(self.basis)[1]
-        xi = self.projector.project(problem.initial_guess(self.basis), b_eq, problem.lower_xy,
-                                    problem.upper_xy)
-        pos, vel, acc = (np.asarray(a) for a in trajectory.evaluate(self.basis, xi))
+        scale, _ = timing(self.basis, problem)
+        start, vel, acc, goal = packed(problem, scale)
+        b_eq = trajectory.boundary_constraints(self.basis, start, vel, acc, goal)[1]
+        guess = trajectory.initial_guess(self.basis, start, vel, acc, goal)
+        xi = self.projector.project(guess, b_eq, problem.lower_xy, problem.upper_xy)
+        xi = transform_xi(xi, frame, WORLD)
+        pos, vel, acc = (np.asarray(a) for a in trajectory.evaluate(self.basis, xi, scale))
         k = self.basis.num_steps
         poses = SimpleNamespace(z=np.asarray(height(terrain, pos[:, 0], pos[:, 1])),
                                 roll=np.zeros(k), pitch=np.zeros(k), residual=np.zeros(k))
-        fields = {'times': np.asarray(self.basis.times), 'pos': pos, 'vel': vel, 'acc': acc,
-                  'yaw': np.asarray(trajectory.robust_heading(vel)), 'poses': poses,
-                  'theta': np.full((k, 4), 0.6), 'ok': True, 'xi': xi}
+        fields = {'times': np.asarray(self.basis.times) / scale, 'pos': pos, 'vel': vel,
+                  'acc': acc, 'yaw': np.asarray(trajectory.robust_heading(vel)),
+                  'poses': poses, 'theta': np.full((k, 4), 0.6), 'ok': True, 'xi': xi,
+                  'problem': problem, 'frame': WORLD}
         fields.update(self.override)
         return SimpleNamespace(**fields)
+
+    def evaluate(self, terrain, result):
+        theta = result.theta if self.recheck is None else self.recheck
+        return SimpleNamespace(theta=theta, pose=result.poses)
+
+    def at_rest(self, terrain, x, y, yaw):
+        if self.rest is not None:
+            return self.rest(x, y, yaw)
+        return np.full(np.shape(x), 40.0), np.zeros(np.shape(x))
+
+
+def world_goal(planner, index=-1):
+    """The goal of the planner's ``index``-th query in odom."""
+    problem, frame = planner.problems[index], planner.frames[index]
+    c, s = math.cos(frame[2]), math.sin(frame[2])
+    gx, gy = problem.goal_pos
+    return (frame[0] + c * gx - s * gy, frame[1] + s * gx + c * gy)
+
+
+def world_start(planner, index=-1):
+    """The start position and velocity of the planner's ``index``-th query in odom."""
+    problem, frame = planner.problems[index], planner.frames[index]
+    c, s = math.cos(frame[2]), math.sin(frame[2])
+    px, py = problem.start_pos
+    vx, vy = problem.start_vel
+    return ((frame[0] + c * px - s * py, frame[1] + s * px + c * py),
+            (c * vx - s * vy, s * vx + c * vy))
 
 
 class FakeClock:
@@ -134,7 +174,7 @@ def drive(rh, grid, robot, goal, limit_s=120.0):
             feed(rh, grid, robot, now)
         else:
             rh.on_odom(robot.state(), now)
-        if round(now / dt) % 40 == 0:  # re-plan every 2 s
+        if round(now / dt) % 10 == 0:  # re-plan every 0.5 s
             reports.append(rh.cycle(now))
         v, omega, status = rh.command(now)
         if status.reason == 'reached':
@@ -154,14 +194,16 @@ def test_drives_to_a_far_goal_through_local_goals_and_stops(terrain_grid):
     planned = [r for r in reports if r.planned]
     local = [r for r in planned if not r.is_final]
     assert len(local) >= 2 and planned[-1].is_final
-    assert len(planner.problems) == len(planned)  # skipped cycles ask the planner nothing
-    for report, problem in zip(planned, planner.problems):
+    assert len(planner.problems) == len(planned)  # every cycle re-plans
+    for index, (report, problem) in enumerate(zip(planned, planner.problems)):
         if report.is_final:
-            continue  # local goals lie in the planner's box, on observed ground
-        assert problem.goal_pos == pytest.approx(report.local_goal)
-        assert all(problem.lower_xy[i] <= report.local_goal[i] <= problem.upper_xy[i]
+            continue  # local goals lie in the planner's region, on observed ground
+        assert world_goal(planner, index) == pytest.approx(report.local_goal)
+        assert all(problem.lower_xy[i] <= problem.goal_pos[i] <= problem.upper_xy[i]
                    for i in range(2))
         assert report.coverage > 0.9
+        # The horizon follows the distance at the nominal speed: no plan lingers.
+        assert report.horizon_s < 12.0
     assert all(w is not None for w in planner.warms[1:len(local)])  # warm-started re-plans
     stats = rh.latency_ms()
     assert rh.replans == len(planned) and 0.0 < stats['p50'] <= stats['p95'] <= stats['max']
@@ -252,26 +294,76 @@ def test_low_coverage_stops_and_local_goal_stays_on_observed_ground(terrain_grid
     assert rh.command(1.2)[2].reason == 'ok'
 
 
-def test_local_goal_avoids_steep_ground():
+def test_local_goal_avoids_ground_unsafe_at_rest_and_an_unsafe_goal_ends_there():
     xs = np.arange(-12.0, 12.0, 0.1)
     gx, gy = np.meshgrid(xs, xs)
-    bump = 0.6 * np.exp(-((gx + 1.0) ** 2 + gy ** 2) / (2 * 0.8 ** 2))  # up to 24 deg
-    cloud = np.column_stack([gx.ravel(), gy.ravel(), bump.ravel()])
-    rh = make_rh()
+    cloud = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
+    planner = KinematicPlanner()
+
+    def rest(x, y, yaw):  # a disc of radius 1.2 m around (-1, 0) cannot be stood on
+        unsafe = np.hypot(np.asarray(x) + 1.0, np.asarray(y)) < 1.2
+        return np.where(unsafe, 4.0, 40.0), np.zeros(np.shape(x))
+
+    planner.rest = rest
+    rh = make_rh(planner)
     rh.on_odom(State(-5.0, 0.0), 1.0)
     rh.on_cloud(cloud, 1.0)
     rh.set_goal((5.0, 0.0), 1.0)
     report = rh.cycle(1.0)
     assert report.planned and not report.is_final
     x, y = report.local_goal
-    assert x > -1.5 and abs(y) > 1.0  # beside the bump, not on its flank
-    _, dzdx, dzdy = height_and_gradient(report.terrain, x, y)
-    assert math.degrees(math.atan(math.hypot(dzdx, dzdy))) <= 12.0
-    rh.set_goal((-1.0, 0.0), 1.0)  # the goal on the bump's top is flat: fine
-    assert rh.cycle(1.0).is_final
-    rh.set_goal((-1.6, 0.0), 1.0)  # on its flank: refused
+    assert np.hypot(x + 1.0, y) >= 1.2 and x > -3.0  # towards the goal, not in the disc
+    rh.set_goal((-1.0, 0.5), 1.0)  # an observed goal it cannot stand on
     report = rh.cycle(1.0)
-    assert report.status.reason == 'unsafe' and 'slope' in report.status.message
+    assert report.planned and 'the goal is unsafe' in report.status.message
+    x, y = report.local_goal
+    assert 1.2 <= np.hypot(x + 1.0, y) <= 1.9  # the closest safe point
+    rh.on_odom(State(x, y), 1.5)  # there: nothing safe is closer
+    rh.on_cloud(cloud, 1.5)
+    rh.halt(rh.last_report.status)  # the plan is done
+    report = rh.cycle(1.5)
+    assert report.status.reason == 'goal_unsafe' and 'tip-over margin 4.0' in report.status.message
+    assert rh.outcome.reason == 'goal_unsafe'
+    assert rh.command(1.6)[:2] == (0.0, 0.0) and rh.command(1.6)[2].reason == 'goal_unsafe'
+    rh.set_goal((5.0, 0.0), 2.0)  # a new goal starts afresh
+    assert rh.outcome is None and rh.cycle(2.0).planned
+
+
+def test_no_progress_backs_off_then_ends_the_goal(terrain_grid):
+    planner = KinematicPlanner()
+    rh = make_rh(planner, stuck_time_s=3.0, recoveries=1)
+    robot = Robot(terrain_grid, 0.0, 0.0)
+    feed(rh, terrain_grid, robot, 10.0)
+    rh.set_goal((9.0, 0.0), 10.0)
+    assert rh.cycle(10.0).planned
+    now, reasons = 10.0, []
+    while now < 30.0 and rh.outcome is None:  # the wheels spin: the robot never moves
+        now += 0.5
+        feed(rh, terrain_grid, robot, now)
+        report = rh.cycle(now)
+        reasons.append(report.status.reason)
+        rh.command(now)
+    assert 'recovering' in reasons
+    back = [i for i, p in enumerate(planner.problems)
+            if world_goal(planner, i)[0] < world_start(planner, i)[0][0] - 0.5]
+    assert back and planner.problems[back[0]].start_yaw == 0.0  # reversing, facing +x
+    assert reasons[-1] == 'stuck' and rh.outcome.reason == 'stuck'
+    assert 'no progress' in rh.outcome.message
+
+
+def test_an_unobserved_goal_ends_unreachable(terrain_grid):
+    rh = make_rh(stuck_time_s=2.0, recoveries=0)
+    robot = Robot(terrain_grid, 0.0, 0.0)
+    cloud = grid_cloud(terrain_grid, (0.0, 0.0))
+    rh.on_odom(robot.state(), 1.0)
+    rh.on_cloud(cloud[cloud[:, 0] < 0.0], 1.0)  # nothing seen towards the goal
+    rh.set_goal((4.0, 0.0), 1.0)
+    reasons = []
+    for now in np.arange(1.0, 5.0, 0.5):
+        rh.on_odom(robot.state(), now)
+        rh.on_cloud(cloud[cloud[:, 0] < 0.0], now)
+        reasons.append(rh.cycle(now).status.reason)
+    assert reasons[0] == 'low_coverage' and reasons[-1] == 'unreachable'
 
 
 @pytest.mark.parametrize('error, reason', [
@@ -317,7 +409,7 @@ def test_bad_plans_are_rejected_and_stop(terrain_grid, override, reason, words):
 def test_unsafe_only_counts_within_the_safety_horizon(terrain_grid):
     rh, robot, planner = started(terrain_grid, safety_horizon_s=5.0)
     theta = np.full((100, 4), 0.6)
-    theta[50:] = math.radians(2.0)  # beyond 10 s
+    theta[70:] = math.radians(2.0)  # beyond 5 s
     planner.override = {'theta': theta}
     rh.on_odom(robot.state(), 11.0)
     rh.set_goal((9.0, 0.0), 11.0)  # not reachable in the patch: a local goal, not final
@@ -328,12 +420,12 @@ def test_unsafe_only_counts_within_the_safety_horizon(terrain_grid):
 
 
 def test_replan_continues_from_the_reference_state(terrain_grid):
-    rh, robot, planner = started(terrain_grid, replan_lead_s=0.4, replan_remaining_s=100.0)
+    rh, robot, planner = started(terrain_grid, replan_lead_s=0.4)
     rh.set_goal((9.0, 0.0), 10.0)
     first = rh.cycle(10.0)
     assert first.planned and not first.is_final
     now = 10.0
-    while now < 14.0:
+    while now < 12.0:
         v, omega, status = rh.command(now)
         assert status.reason == 'ok'
         robot.step(v, omega, 0.05)
@@ -344,10 +436,11 @@ def test_replan_continues_from_the_reference_state(terrain_grid):
     tau = second.start_time - first.start_time
     expected_pos = [np.interp(tau, first.result.times, first.result.pos[:, i]) for i in (0, 1)]
     expected_vel = [np.interp(tau, first.result.times, first.result.vel[:, i]) for i in (0, 1)]
-    problem = planner.problems[-1]
-    assert problem.start_pos == pytest.approx(expected_pos, abs=2e-3)
-    assert problem.start_vel == pytest.approx(expected_vel, abs=2e-3)
-    assert np.hypot(*problem.start_vel) > 0.1
+    start_pos, start_vel = world_start(planner)
+    assert start_pos == pytest.approx(expected_pos, abs=2e-3)
+    assert start_vel == pytest.approx(expected_vel, abs=2e-3)
+    assert np.hypot(*start_vel) > 0.1
+    assert planner.problems[-1].start_yaw is not None  # moving: the body's heading
     assert planner.warms[-1] is first.result
     # The new plan takes over at its start time, not before.
     rh.on_odom(robot.state(), now + 0.2)
@@ -361,7 +454,7 @@ def test_lead_follows_recent_replan_latencies(terrain_grid):
     clock = FakeClock()
     planner = KinematicPlanner()
     planner.clock, planner.delay = clock, 0.8
-    config = RecedingHorizonConfig(replan_lead_s=0.3, replan_remaining_s=100.0)
+    config = RecedingHorizonConfig(replan_lead_s=0.3)
     rh = RecedingHorizonPlanner(planner, VEHICLE, config, clock=clock)
     feed(rh, terrain_grid, Robot(terrain_grid, 0.0, 0.0), 10.0)
     rh.set_goal((9.0, 0.0), 10.0)
@@ -378,24 +471,33 @@ def test_lead_follows_recent_replan_latencies(terrain_grid):
     assert starts == pytest.approx([0.8, 0.8, 0.45])  # medians of the recent latencies
 
 
-def test_a_plan_to_a_local_goal_is_kept_until_its_end_nears(terrain_grid):
+def test_every_cycle_replans_and_the_followed_plan_is_rechecked(terrain_grid):
     rh, robot, planner = started(terrain_grid)
     rh.set_goal((9.0, 0.0), 10.0)
-    first = rh.cycle(10.0)
-    assert first.planned and not first.is_final
+    assert rh.cycle(10.0).planned
     now, count = 10.0, len(planner.problems)
-    while now < 19.9:
+    for _ in range(4):
         v, omega, _ = rh.command(now)
-        robot.step(v, omega, 0.05)
-        now += 0.05
+        robot.step(v, omega, 0.5)
+        now += 0.5
         feed(rh, terrain_grid, robot, now)
-        if round(now / 0.05) % 20 == 0:
-            report = rh.cycle(now)
-            assert not report.planned and report.status.reason == 'ok'
-            assert 'following' in report.status.message
-    assert len(planner.problems) == count
-    report = rh.cycle(now + 0.1)  # less than 10 s of the 19.8 s plan left
-    assert report.planned and len(planner.problems) == count + 1
+        assert rh.cycle(now).planned
+    assert len(planner.problems) == count + 4
+    # A new plan that fails its checks leaves the followed one, which still passes.
+    rh.command(now)
+    planner.override = {'ok': False}
+    report = rh.cycle(now)
+    assert report.status.reason == 'ok' and 'kept the followed plan' in report.status.message
+    assert report.kept_min_tipover_deg == pytest.approx(math.degrees(0.6))
+    assert rh.command(now + 0.05)[2].reason == 'ok'
+    # The newest fit says the followed plan is unsafe too: stop.
+    planner.recheck = np.full((100, 4), math.radians(3.0))
+    report = rh.cycle(now + 0.1)
+    assert report.status.reason == 'unsafe' and 'newest terrain' in report.status.message
+    assert rh.command(now + 0.15)[:2] == (0.0, 0.0)
+    # A new plan that passes replaces a followed plan that no longer does.
+    planner.override = {}
+    assert rh.cycle(now + 0.2).planned
 
 
 def test_far_from_the_reference_plans_from_odometry(terrain_grid):
@@ -407,8 +509,9 @@ def test_far_from_the_reference_plans_from_odometry(terrain_grid):
     rh.on_odom(pushed, 11.0)
     report = rh.cycle(11.0)
     assert report.planned and report.start_time == 11.0
-    assert planner.problems[-1].start_pos == (0.0, 1.0)
-    assert planner.problems[-1].start_vel == pytest.approx((0.2, -0.1))
+    start_pos, start_vel = world_start(planner)
+    assert start_pos == pytest.approx((0.0, 1.0))
+    assert start_vel == pytest.approx((0.2, -0.1))
 
 
 def test_reached_latches_until_a_new_goal(terrain_grid):
@@ -429,9 +532,9 @@ def test_goal_change_during_planning_discards_the_plan(terrain_grid):
     rh, robot, planner = started(terrain_grid)
 
     class Interrupting(KinematicPlanner):
-        def plan(self, terrain, problem, warm=None):
+        def plan(self, terrain, problem, warm=None, frame=None):
             rh.set_goal((-3.0, 0.0), 11.0)
-            return super().plan(terrain, problem, warm)
+            return super().plan(terrain, problem, warm, frame)
 
     rh.planner = Interrupting()
     rh.on_odom(robot.state(), 11.0)
@@ -500,14 +603,6 @@ def test_warm_up_runs_the_three_kinds_of_replan():
     assert planner.warms[0] is None and planner.warms[1] is not None
     assert first.start_vel == (0.0, 0.0) and np.hypot(*second.start_vel) > 0.1
     assert np.hypot(*np.subtract(third.goal_pos, third.start_pos)) < 2.5
-
-
-def test_warm_up_when_every_cycle_replans():
-    """replan_remaining_s beyond the horizon: the warm replan comes 0.5 s after the first."""
-    planner = KinematicPlanner()
-    config = RecedingHorizonConfig(replan_remaining_s=30.0)
-    assert warm_up(planner, VEHICLE, config).is_final
-    assert planner.warms[1] is not None
 
 
 def test_warm_up_that_cannot_plan_says_why():

@@ -218,3 +218,25 @@ def test_kinematic_cost_matches_formula():
     acc_straight = np.asarray(tr.evaluate(BASIS, straight)[2])
     assert float(tr.kinematic_cost(BASIS, straight, w_curv=100.0)) == pytest.approx(
         (acc_straight**2).sum(), rel=1e-9)
+
+
+def test_body_heading_keeps_the_heading_when_backing_up():
+    t = np.linspace(0.0, 1.0, 50)
+    vel = np.column_stack([-0.5 * np.ones_like(t), 0.1 * np.ones_like(t)])  # backwards
+    forward = np.asarray(tr.body_heading(jnp.asarray(vel)))
+    np.testing.assert_allclose(forward, np.arctan2(0.1, -0.5), atol=1e-9)  # no yaw given
+    body = np.asarray(tr.body_heading(jnp.asarray(vel), start_yaw=0.1))
+    np.testing.assert_allclose(body, np.arctan2(0.1, -0.5) - np.pi, atol=1e-9)
+    # A cusp: forwards, stop, backwards; the body does not turn by pi.
+    speed = np.cos(np.pi * t)[:, None] * np.array([1.0, 0.0])
+    cusp = np.asarray(tr.body_heading(jnp.asarray(speed), start_yaw=0.0))
+    np.testing.assert_allclose(cusp, 0.0, atol=1e-9)
+
+
+def test_time_scale_plays_the_basis_faster():
+    xi = jnp.asarray(np.random.default_rng(1).normal(size=22))
+    pos, vel, acc = tr.evaluate(BASIS, xi)
+    pos2, vel2, acc2 = tr.evaluate(BASIS, xi, 2.0)
+    np.testing.assert_allclose(pos2, pos)
+    np.testing.assert_allclose(vel2, 2.0 * np.asarray(vel))
+    np.testing.assert_allclose(acc2, 4.0 * np.asarray(acc))

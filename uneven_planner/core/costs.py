@@ -4,8 +4,12 @@ The outer variable is xi = [c_x, c_y]. From it the basis gives positions, veloci
 accelerations; the heading is the robust atan2(vy, vx) (flat outputs); the inner layer is the pose
 NLS (``pose.predict_poses``, implicit gradients); the centre of mass follows from the pose, and
 the force-angle margins theta_ik use the total force nu = m (g - a_k) with a_k the planar
-acceleration. The stability cost is the paper's c_s = stability_cost(theta, eps, w_theta),
-scaled by ``w_stability``; c_r is ``trajectory.kinematic_cost``.
+acceleration and the vertical one of a path on the ground, z'' = v^T Hess(f) v + grad(f) . a
+(over a 1/m crest at 1 m/s that is ~1 m/s^2, ~0.7 deg of margin). The stability cost is the
+paper's c_s = stability_cost(theta, eps, w_theta), scaled by ``w_stability``; c_r is
+``trajectory.kinematic_cost``; c_l (``limit_cost``) keeps speed, acceleration and yaw rate
+within the base's limits. The heading is the body's (``trajectory.body_heading``): a plan
+that backs up keeps it.
 
 Every function is pure and jit-compatible with ``CostConfig`` static (it is frozen and hashable)
 and the terrain a pytree argument, so a planner compiles once per shape, not per terrain. The
@@ -22,7 +26,7 @@ import jax
 import jax.numpy as jnp
 from uneven_planner.core import pose as pose_model
 from uneven_planner.core.stability import com_world, stability_cost, tipover_angles
-from uneven_planner.core.trajectory import (evaluate, kinematic_cost, robust_heading,
+from uneven_planner.core.trajectory import (body_heading, evaluate, kinematic_cost,
                                             TrajectoryBasis)
 from uneven_planner.core.vehicle import Vehicle
 
@@ -51,6 +55,12 @@ class CostConfig:
             cheaper gradients than 'wheel' on the CPU.
         pose_iterations: Gauss-Newton iterations of a cold start (None: the model's default).
         min_speed: speed (m/s) below which the heading is carried over from a moving sample.
+        max_speed: the base's top speed (m/s; the Husky's 1.0).
+        max_accel: the planned speed's largest change (m/s^2), below the wheels' 1.5.
+        max_yaw_rate: the largest planned yaw rate (rad/s): skid steer turns at a fraction
+            of its command, and the drive's PI loop needs headroom.
+        w_limits: weight of c_l = sum_k of the squared excesses over the three limits (0: no
+            limits, the paper's objective).
     """
 
     w_acc: float = 1.0
@@ -63,14 +73,18 @@ class CostConfig:
     pose_model: str = 'reduced'
     pose_iterations: Optional[int] = None
     min_speed: float = 1e-2
+    max_speed: float = 1.0
+    max_accel: float = 1.0
+    max_yaw_rate: float = 1.0
+    w_limits: float = 100.0
 
     def __post_init__(self) -> None:
         """Reject weights and options the objective cannot use."""
-        for name in ('w_acc', 'w_curv', 'w_stability', 'w_theta'):
+        for name in ('w_acc', 'w_curv', 'w_stability', 'w_theta', 'w_limits'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be a non-negative number, got {value!r}')
-        for name in ('curvature_eps', 'min_speed'):
+        for name in ('curvature_eps', 'min_speed', 'max_speed', 'max_accel', 'max_yaw_rate'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name} must be a positive number, got {value!r}')
@@ -94,9 +108,12 @@ class Evaluation:
         yaw: (K,) robust heading in the world, radians.
         pose: predicted poses (``pose.Pose`` with (K,) fields).
         theta: (K, 4) force-angle margins, radians (left, rear, right, front edges).
+        vertical_acc: (K,) z'' of the path on the ground, m/s^2 (part of nu).
         kinematic: c_r.
         stability: w_stability c_s (computed for reports even when ``use_stability`` is False).
-        total: the value the planners minimise: kinematic + stability, or kinematic alone.
+        limits: w_limits c_l.
+        total: the value the planners minimise: kinematic + limits + stability (without
+            stability when ``use_stability`` is False).
     """
 
     pos: jax.Array
@@ -105,8 +122,10 @@ class Evaluation:
     yaw: jax.Array
     pose: pose_model.Pose
     theta: jax.Array
+    vertical_acc: jax.Array
     kinematic: jax.Array
     stability: jax.Array
+    limits: jax.Array
     total: jax.Array
 
     @property
@@ -132,10 +151,37 @@ def to_world(frame: jax.Array, pos: jax.Array, vel: jax.Array,
     return frame[:2] + pos @ rot_t, vel @ rot_t, acc @ rot_t
 
 
+def vertical_acceleration(terrain: pose_model.Terrain, pos: jax.Array, vel: jax.Array,
+                          acc: jax.Array) -> jax.Array:
+    """Vertical acceleration z'' = v^T Hess(f) v + grad(f) . a on the surface, (K,) m/s^2.
+
+    The Hessian-vector product is the directional derivative of the gradient along v (one
+    JVP of ``pose.surface``), so neither representation builds a Hessian.
+    """
+    def gradient(p):
+        _, dzdx, dzdy = pose_model.surface(terrain, p[:, 0], p[:, 1])
+        return jnp.stack([dzdx, dzdy], axis=-1)
+
+    grad, hess_v = jax.jvp(gradient, (pos,), (vel,))
+    return jnp.sum(hess_v * vel, axis=-1) + jnp.sum(grad * acc, axis=-1)
+
+
+def limit_cost(vel: jax.Array, acc: jax.Array, config: CostConfig) -> jax.Array:
+    """c_l: squared excesses of speed, tangential acceleration and yaw rate over the limits."""
+    speed_sq = jnp.sum(vel ** 2, axis=-1)
+    speed = jnp.sqrt(speed_sq + 1e-12)
+    tangential = jnp.sum(vel * acc, axis=-1) / speed
+    yaw_rate = (vel[..., 0] * acc[..., 1] - vel[..., 1] * acc[..., 0]) / (speed_sq + 1e-2)
+    excess = (jnp.maximum(speed - config.max_speed, 0.0) ** 2
+              + jnp.maximum(jnp.abs(tangential) - config.max_accel, 0.0) ** 2
+              + jnp.maximum(jnp.abs(yaw_rate) - config.max_yaw_rate, 0.0) ** 2)
+    return config.w_limits * jnp.sum(excess, axis=-1)
+
+
 def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
                 vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
-                iterations: Optional[int] = None,
-                frame: Optional[jax.Array] = None) -> Evaluation:
+                iterations: Optional[int] = None, frame: Optional[jax.Array] = None,
+                time_scale: jax.Array = 1.0, start_yaw: jax.Array = jnp.nan) -> Evaluation:
     """Trajectory, poses, margins and cost terms of one xi (22,); jit- and vmap-compatible.
 
     Args:
@@ -151,54 +197,65 @@ def evaluate_xi(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terra
         frame: optional (3,) (x, y, yaw) of the frame xi is expressed in (see ``to_world``);
             None: the world. c_r does not depend on it (accelerations and curvature are
             invariant under rigid motions).
+        time_scale: T0 / T for a plan of duration T on the basis of duration T0
+            (``trajectory.evaluate``).
+        start_yaw: the body's heading at the start (``trajectory.body_heading``); NaN: the
+            direction the plan leaves in.
 
     Returns:
         The ``Evaluation``, positions and headings in the world; differentiate ``.total``
         for the planner's gradient.
     """
-    pos, vel, acc = evaluate(basis, xi)
+    pos, vel, acc = evaluate(basis, xi, time_scale)
     if frame is not None:
         pos, vel, acc = to_world(frame, pos, vel, acc)
     travel = pos[-1] - pos[0]
-    fallback = jnp.arctan2(travel[1], travel[0])
-    yaw = robust_heading(vel, config.min_speed, fallback)
+    fallback = jnp.where(jnp.isnan(start_yaw), jnp.arctan2(travel[1], travel[0]), start_yaw)
+    yaw = body_heading(vel, config.min_speed, fallback, start_yaw)
     poses = pose_model.predict_poses(
         terrain, vehicle, pos[:, 0], pos[:, 1], yaw, model=config.pose_model,
         iterations=config.pose_iterations if iterations is None else iterations, warm=warm)
     z, roll, pitch = (jnp.asarray(v, xi.dtype) for v in (poses.z, poses.roll, poses.pitch))
     com = com_world(z, roll, pitch, yaw, pos[:, 0], pos[:, 1], vehicle)
-    accel = jnp.concatenate([acc, jnp.zeros_like(acc[:, :1])], axis=-1)
+    vertical = vertical_acceleration(terrain, pos, vel, acc).astype(xi.dtype)
+    accel = jnp.concatenate([acc, vertical[:, None]], axis=-1)
     theta = tipover_angles(jnp.asarray(poses.contacts, xi.dtype), com, accel, vehicle.mass)
     kinematic = kinematic_cost(basis, xi, eps=config.curvature_eps, w_acc=config.w_acc,
-                               w_curv=config.w_curv)
+                               w_curv=config.w_curv, time_scale=time_scale)
+    limits = limit_cost(vel, acc, config)
     stability = config.w_stability * stability_cost(theta, config.epsilon, config.w_theta)
-    total = kinematic + stability if config.use_stability else kinematic
+    total = kinematic + limits + (stability if config.use_stability else 0.0)
     return Evaluation(pos=pos, vel=vel, acc=acc, yaw=yaw, pose=poses, theta=theta,
-                      kinematic=kinematic, stability=stability, total=total)
+                      vertical_acc=vertical, kinematic=kinematic, stability=stability,
+                      limits=limits, total=total)
 
 
 def evaluate_batch(xis: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
-                   vehicle: Vehicle, config: CostConfig,
-                   frame: Optional[jax.Array] = None) -> Evaluation:
+                   vehicle: Vehicle, config: CostConfig, frame: Optional[jax.Array] = None,
+                   time_scale: jax.Array = 1.0, start_yaw: jax.Array = jnp.nan) -> Evaluation:
     """``evaluate_xi`` (cold pose solve) vmapped over a batch of coefficients (B, 22)."""
-    return jax.vmap(lambda xi: evaluate_xi(xi, basis, terrain, vehicle, config,
-                                           frame=frame))(xis)
+    return jax.vmap(lambda xi: evaluate_xi(xi, basis, terrain, vehicle, config, frame=frame,
+                                           time_scale=time_scale,
+                                           start_yaw=start_yaw))(xis)
 
 
 def total_cost(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
                vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
-               iterations: Optional[int] = None,
-               frame: Optional[jax.Array] = None) -> jax.Array:
-    """The scalar objective c_r + w_stability c_s of ``evaluate_xi``."""
-    return evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations, frame).total
+               iterations: Optional[int] = None, frame: Optional[jax.Array] = None,
+               time_scale: jax.Array = 1.0, start_yaw: jax.Array = jnp.nan) -> jax.Array:
+    """The scalar objective c_r + c_l + w_stability c_s of ``evaluate_xi``."""
+    return evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations, frame,
+                       time_scale, start_yaw).total
 
 
 def cost_and_evaluation(xi: jax.Array, basis: TrajectoryBasis, terrain: pose_model.Terrain,
                         vehicle: Vehicle, config: CostConfig, warm: Optional[Warm] = None,
-                        iterations: Optional[int] = None,
-                        frame: Optional[jax.Array] = None) -> tuple[jax.Array, Evaluation]:
+                        iterations: Optional[int] = None, frame: Optional[jax.Array] = None,
+                        time_scale: jax.Array = 1.0, start_yaw: jax.Array = jnp.nan
+                        ) -> tuple[jax.Array, Evaluation]:
     """(total, evaluation): the has_aux form for ``jax.value_and_grad``."""
-    evaluation = evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations, frame)
+    evaluation = evaluate_xi(xi, basis, terrain, vehicle, config, warm, iterations, frame,
+                             time_scale, start_yaw)
     return evaluation.total, evaluation
 
 

@@ -9,10 +9,15 @@ the chosen trajectory with a cold pose solve and returns a ``PlanResult`` of Num
 
 Planning frame: the paper bounds x_k, y_k by an axis-aligned box. ``plan`` also takes the
 query in a rotated and shifted frame (``goal_aligned_problem``: x axis from the start to the
-goal), where the box inscribed in the 7 m patch can be a 6 m x 3.6 m rectangle elongated
-towards the goal instead of the 4.95 m square; ``PlanningProblem`` keeps its meaning (an
-axis-aligned box in the coordinates it is written in) and the trajectory comes back in the
-world.
+goal), where the box inscribed in the 7 m patch less the vehicle's reach is a 6 m x 2 m
+rectangle elongated towards the goal instead of the 4.5 m square; ``PlanningProblem`` keeps
+its meaning (an axis-aligned box in the coordinates it is written in) and the trajectory
+comes back in the world.
+
+Horizon: the paper's fixed 19.8 s (K = 100 samples 0.2 s apart) is the basis's; a query's
+``duration`` plays the same basis over another horizon (``trajectory`` module docstring), so
+one compiled planner serves every duration. ``horizon_duration`` sizes it from the distance
+and a nominal speed.
 
 Defaults, measured on the generated terrains (start (-3.5, 0), goal (3.5, 0)): the pose
 model ``'reduced'`` (point contacts under the hubs; 5x cheaper gradients than ``'wheel'`` on
@@ -37,9 +42,10 @@ import numpy as np
 from uneven_planner.core import costs
 from uneven_planner.core import pose as pose_model
 from uneven_planner.core.planner_cem import CEMPlanner, CEMSettings
-from uneven_planner.core.planner_gd import GDSettings, GradientPlanner
+from uneven_planner.core.planner_gd import GDSettings, GradientPlanner, timing
 from uneven_planner.core.planning_problem import PlanningError, PlanningProblem
 from uneven_planner.core.projection import Projector
+from uneven_planner.core.stability import com_world, tipover_angles
 from uneven_planner.core.terrain import FourierTerrain, PATCH_RADIUS
 from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES
 from uneven_planner.core.trajectory import make_basis
@@ -83,6 +89,11 @@ class PlannerConfig:
         rtol: GD's relative cost change of the stopping rule.
         xtol: GD's coefficient step (m) of the stopping rule.
         float32_grid: tabulate a FourierTerrain in float32 (see ``Planner.prepare``).
+        max_speed: the base's top speed, m/s (``costs.CostConfig``; also the speed the
+            horizon of ``horizon_duration`` is sized for).
+        max_accel: the largest planned change of speed, m/s^2.
+        max_yaw_rate: the largest planned yaw rate, rad/s.
+        w_limits: weight of the limit cost (0: the paper's objective, no limits).
     """
 
     method: str = 'gd'
@@ -110,6 +121,10 @@ class PlannerConfig:
     rtol: float = 1e-3
     xtol: float = 2e-2
     float32_grid: bool = True
+    max_speed: float = 1.0
+    max_accel: float = 1.0
+    max_yaw_rate: float = 1.0
+    w_limits: float = 100.0
 
     def __post_init__(self) -> None:
         """Validate the method here; the parts validate their own options when built."""
@@ -158,7 +173,8 @@ class PlannerConfig:
         return costs.CostConfig(
             w_acc=self.w_acc, w_curv=self.w_curv, w_stability=self.w_stability,
             w_theta=self.w_theta, epsilon=self.epsilon, use_stability=self.use_stability,
-            pose_model=self.pose_model)
+            pose_model=self.pose_model, max_speed=self.max_speed, max_accel=self.max_accel,
+            max_yaw_rate=self.max_yaw_rate, w_limits=self.w_limits)
 
     def gd_settings(self) -> GDSettings:
         """The gradient descent's options."""
@@ -178,7 +194,7 @@ class PlanResult:
     """One plan; NumPy arrays, K samples.
 
     Attributes:
-        times: (K,) seconds from the start state.
+        times: (K,) seconds from the start state (over the query's ``duration``).
         pos, vel, acc: (K, 2) planar positions (m), velocities (m/s), accelerations (m/s^2).
         yaw: (K,) heading, radians.
         poses: predicted ``pose.Pose`` along the plan (z, roll, pitch (K,), contacts (K, 4, 3),
@@ -187,6 +203,7 @@ class PlanResult:
         min_tipover_angle_deg: worst-case margin min theta, degrees.
         kinematic_cost: c_r of the plan.
         stability_cost: w_stability c_s of the plan (evaluated even when not optimised).
+        limit_cost: w_limits c_l of the plan (speed, acceleration, yaw-rate excesses).
         total_cost: the objective the optimiser minimised (c_r alone without stability).
         iterations: outer iterations run.
         solve_time_s: wall time of ``plan`` (terrain tabulation, optimisation, evaluation).
@@ -213,6 +230,7 @@ class PlanResult:
     min_tipover_angle_deg: float
     kinematic_cost: float
     stability_cost: float
+    limit_cost: float
     total_cost: float
     iterations: int
     solve_time_s: float
@@ -249,22 +267,66 @@ class Planner:
             self._optimizer = CEMPlanner(self.basis, vehicle, cost, config.cem_settings(),
                                          self.projector)
         self.compile_time_s = math.nan
+        self._evaluate = jax.jit(lambda xis, terrain, frame, scale, yaw: costs.evaluate_batch(
+            xis, self.basis, terrain, vehicle, cost, frame, scale, yaw))
+        self._at_rest = jax.jit(self._at_rest_impl)
+        self._prepared: Optional[tuple[FourierTerrain, pose_model.TerrainGrid]] = None
+
+    def _at_rest_impl(self, terrain, x, y, yaw):
+        """Smallest margin (rad) and residual (m) of poses at rest at (x, y, yaw)."""
+        poses = pose_model.predict_poses(terrain, self.vehicle, x, y, yaw,
+                                         model=self.config.pose_model)
+        com = com_world(poses.z, poses.roll, poses.pitch, yaw, x, y, self.vehicle)
+        theta = tipover_angles(poses.contacts, com, jnp.zeros_like(com), self.vehicle.mass)
+        return jnp.min(theta, axis=-1), poses.residual
+
+    def at_rest(self, terrain: pose_model.Terrain, x: np.ndarray, y: np.ndarray,
+                yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(smallest tip-over margin in degrees, four-wheel residual in m) standing at rest.
+
+        Whether a goal is safe to stop at, judged as the planner judges its plans (its pose
+        model, the force-angle measure with nu = m g), not by a slope: the arrays broadcast,
+        and a fixed shape compiles once.
+        """
+        grid = self.prepare(terrain)
+        x, y, yaw = (jnp.asarray(np.asarray(v, dtype=float)) for v in
+                     np.broadcast_arrays(x, y, yaw))
+        theta, residual = self._at_rest(grid, x, y, yaw)
+        return np.degrees(np.asarray(theta)), np.asarray(residual)
+
+    def evaluate(self, terrain: pose_model.Terrain, result: 'PlanResult') -> costs.Evaluation:
+        """The plan ``result`` (its coefficients, frame and timing) on another terrain.
+
+        A kept plan is re-checked this way against each new terrain fit: its margins and
+        residuals where the newest cloud says the ground is. NumPy arrays.
+        """
+        scale, yaw = timing(self.basis, result.problem)
+        xis = np.asarray(result.xi, dtype=float)[None]
+        evaluation = self._evaluate(xis, self.prepare(terrain), np.asarray(result.frame),
+                                    scale, yaw)
+        return jax.tree.map(lambda a: np.asarray(a[0]), evaluation)
 
     def prepare(self, terrain: pose_model.Terrain) -> pose_model.TerrainGrid:
         """The terrain as the 5 cm bicubic grid the pose solver uses (``pose.terrain_grid``).
 
         With ``config.float32_grid`` the table is built in float32 and then interpolated in
         float64: 4x faster to build, heights within 1e-6 m and slopes within 5e-5 of the
-        float64 table.
+        float64 table. The last terrain's table is kept: re-checks and plans of one cycle
+        on one fit tabulate it once.
         """
         if isinstance(terrain, pose_model.TerrainGrid):
             return terrain
         if not isinstance(terrain, FourierTerrain):
             raise TypeError(f'terrain must be a FourierTerrain or a pose.TerrainGrid, '
                             f'got {type(terrain).__name__}')
+        if self._prepared is not None and self._prepared[0] is terrain:
+            return self._prepared[1]  # a cycle's checks and plan share one tabulation
         if self.config.float32_grid:
-            return _float32_grid(terrain)
-        return pose_model.terrain_grid(terrain)
+            grid = _float32_grid(terrain)
+        else:
+            grid = pose_model.terrain_grid(terrain)
+        self._prepared = (terrain, grid)
+        return grid
 
     def warmup(self, num_frequencies: int = DEFAULT_FREQUENCIES) -> float:
         """Compile for the fixed shapes with a flat terrain; returns (and keeps) the seconds.
@@ -314,13 +376,15 @@ class Planner:
         kinematic = float(evaluation.kinematic)
         stability = float(evaluation.stability)
         pos = np.asarray(evaluation.pos)
+        duration = self.basis.duration if problem.duration is None else problem.duration
         return PlanResult(
-            times=np.asarray(self.basis.times), pos=pos, vel=np.asarray(evaluation.vel),
+            times=np.asarray(self.basis.times) * (duration / self.basis.duration), pos=pos,
+            vel=np.asarray(evaluation.vel),
             acc=np.asarray(evaluation.acc), yaw=np.asarray(evaluation.yaw),
             poses=jax.tree.map(np.asarray, evaluation.pose), theta=np.asarray(evaluation.theta),
             min_tipover_angle_deg=float(evaluation.min_tipover_angle_deg),
             kinematic_cost=kinematic, stability_cost=stability,
-            total_cost=float(evaluation.total),
+            limit_cost=float(evaluation.limits), total_cost=float(evaluation.total),
             iterations=solution.iterations, solve_time_s=solve_time,
             compile_time_s=self.compile_time_s, method=self.config.method, batch=batch,
             use_stability=self.config.use_stability, converged=solution.converged,
@@ -359,25 +423,26 @@ def _rotation(yaw: float) -> np.ndarray:
 def goal_aligned_problem(center: tuple[float, float], start_pos: tuple[float, float],
                          start_vel: tuple[float, float], start_acc: tuple[float, float],
                          goal_pos: tuple[float, float], radius: float = PATCH_RADIUS,
-                         margin: float = 0.0,
-                         width_fraction: float = 0.514) -> tuple[PlanningProblem, Frame]:
+                         margin: float = 0.0, half_width: float = 2.0,
+                         duration: Optional[float] = None,
+                         start_yaw: Optional[float] = None) -> tuple[PlanningProblem, Frame]:
     """A query in the frame at ``center`` whose x axis points from the start to the goal.
 
-    The paper bounds x_k, y_k by a box; in this frame the box inscribed in the patch circle
-    (radius - margin) can be a rectangle elongated towards the goal: half sizes (L, W) with
-    L^2 + W^2 = (radius - margin)^2 and W = ``width_fraction`` (radius - margin), 6.0 m x
-    3.6 m for the full 7 m patch (the axis-aligned square: 4.95 m x 4.95 m). Goals up to L
-    from the centre in any direction are then reachable, at the price of lateral room.
+    The paper bounds x_k, y_k by a box; in this frame the box is a rectangle inscribed in the
+    patch disc less ``margin`` (radius r = radius - margin), elongated towards the goal: half
+    sizes (L, W) with L^2 + W^2 = r^2 and W = ``half_width`` (6.08 m x 2 m for a 7 m patch
+    less 0.6 m; the axis-aligned square is 4.5 m x 4.5 m), narrowed where a goal lies beyond
+    L, so any goal up to ~r from the centre, in any direction, can be planned to.
 
     Returns:
-        (problem, frame): pass both to ``Planner.plan``; PlanningError as for any query
-        (e.g. a goal beyond L).
+        (problem, frame): pass both to ``Planner.plan``; PlanningError for a start or goal
+        the disc cannot hold with the line between them.
     """
-    if not 0.0 < width_fraction < 1.0:
-        raise PlanningError(f'width_fraction must be in (0, 1), got {width_fraction!r}')
     reach = radius - margin
     if not (math.isfinite(reach) and reach > 0.0 and margin >= 0.0):
         raise PlanningError(f'the patch radius ({radius!r}) must exceed the margin ({margin!r})')
+    if not (math.isfinite(half_width) and half_width > 0.0):
+        raise PlanningError(f'half_width must be a positive number, got {half_width!r}')
     travel = np.subtract(goal_pos, start_pos)
     yaw = float(np.arctan2(travel[1], travel[0])) if np.hypot(*travel) > 1e-9 else 0.0
     frame = (float(center[0]), float(center[1]), yaw)
@@ -387,10 +452,44 @@ def goal_aligned_problem(center: tuple[float, float], start_pos: tuple[float, fl
     def local(point, origin=(0.0, 0.0)):
         return tuple(float(v) for v in (np.subtract(point, origin) @ to_local))
 
-    half = np.array([math.sqrt(1.0 - width_fraction ** 2), width_fraction]) * reach
-    problem = PlanningProblem(local(start_pos, center), local(start_vel), local(start_acc),
-                              local(goal_pos, center), -half, half)
+    start, goal = local(start_pos, center), local(goal_pos, center)
+    along = max(abs(start[0]), abs(goal[0])) + 0.02
+    lateral = abs(start[1]) + 0.02  # start and goal share it: the x axis is along them
+    width = min(half_width, math.sqrt(max(reach ** 2 - along ** 2, 0.0)))
+    if width < lateral:
+        raise PlanningError(
+            f'goal ({goal_pos[0]:.2f}, {goal_pos[1]:.2f}) is beyond the planning region: the '
+            f'patch of radius {radius:g} m around ({center[0]:.2f}, {center[1]:.2f}) less '
+            f'{margin:.2f} m')
+    half = np.array([math.sqrt(reach ** 2 - width ** 2), width])
+    problem = PlanningProblem(start, local(start_vel), local(start_acc), goal, -half, half,
+                              duration=duration, start_yaw=start_yaw)
     return problem, frame
+
+
+def horizon_duration(distance: float, start_speed: float, speed: float, accel: float,
+                     longest: float, shortest: float = 2.0) -> float:
+    """The horizon T of a plan over ``distance`` m at a nominal ``speed``, from ``start_speed``.
+
+    A trapezoidal profile's time: from the start speed to ``speed`` and down to rest at
+    ``accel`` with a cruise between (a triangle when the distance is short), clipped to
+    [``shortest``, ``longest``]. Re-planned every cycle from the current state, such a
+    horizon keeps the plans at the nominal speed, where a fixed one lets them linger near
+    their start (each new plan saves its speed for a horizon that never comes).
+    """
+    values = (distance, start_speed, speed, accel, longest, shortest)
+    if not all(math.isfinite(v) for v in values) or min(speed, accel, longest, shortest) <= 0:
+        raise PlanningError(f'horizon_duration needs finite, positive values, got {values!r}')
+    start_speed = min(abs(start_speed), speed)
+    up = (speed - start_speed) / accel
+    down = speed / accel
+    ramps = 0.5 * (start_speed + speed) * up + 0.5 * speed * down
+    if ramps <= distance:
+        total = up + down + (distance - ramps) / speed
+    else:  # a triangle: the peak v solves (v^2 - v0^2) / 2a + v^2 / 2a = distance
+        peak = math.sqrt(max(accel * distance + 0.5 * start_speed ** 2, 0.0))
+        total = (peak - start_speed) / accel + peak / accel
+    return float(min(max(total, shortest), longest))
 
 
 def _feasible(pos: np.ndarray, evaluation: costs.Evaluation, problem: PlanningProblem,
@@ -436,7 +535,10 @@ def plan_result_to_json(result: PlanResult) -> dict[str, Any]:
         'converged': bool(result.converged),
         'ok': bool(result.ok),
         'frame': [float(v) for v in result.frame],
+        'duration_s': float(result.times[-1]),
+        'max_speed_mps': float(np.max(np.hypot(result.vel[:, 0], result.vel[:, 1]))),
         'costs': {'kinematic': float(result.kinematic_cost),
                   'stability': float(result.stability_cost),
+                  'limits': float(result.limit_cost),
                   'total': float(result.total_cost)},
     }

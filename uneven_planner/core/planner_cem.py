@@ -22,7 +22,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from uneven_planner.core import costs
-from uneven_planner.core.planner_gd import boundary_values, null_space_projector, packed
+from uneven_planner.core.planner_gd import (boundary_values, null_space_projector, packed,
+                                            timing)
 from uneven_planner.core.planning_problem import PlanningProblem
 from uneven_planner.core.pose import Terrain
 from uneven_planner.core.projection import Projector
@@ -109,9 +110,10 @@ class CEMPlanner:
         eigval, eigvec = np.linalg.eigh(null_space_projector(basis))
         self._null = jnp.asarray(eigvec[:, eigval > 0.5])  # (22, 22 - rank A_eq), orthonormal
         self._search = jax.jit(self._search_impl)
-        # evaluate(xis (B, 22), terrain, frame (3,)): jitted cold ``costs.evaluate_batch``.
-        self.evaluate = jax.jit(lambda xis, terrain, frame: costs.evaluate_batch(
-            xis, basis, terrain, vehicle, cost, frame))
+        # evaluate(xis (B, 22), terrain, frame (3,), time_scale, start_yaw): jitted cold
+        # ``costs.evaluate_batch``.
+        self.evaluate = jax.jit(lambda xis, terrain, frame, scale, yaw: costs.evaluate_batch(
+            xis, basis, terrain, vehicle, cost, frame, scale, yaw))
 
     def sample(self, key: jax.Array, xi0: jax.Array, mean: jax.Array,
                std: jax.Array) -> tuple[jax.Array, jax.Array]:
@@ -124,20 +126,21 @@ class CEMPlanner:
         return z, xi0 + z @ self._null.T
 
     def batch_cost(self, xis: jax.Array, terrain: Terrain, lower: jax.Array, upper: jax.Array,
-                   frame: jax.Array) -> jax.Array:
+                   frame: jax.Array, time_scale: jax.Array = 1.0,
+                   start_yaw: jax.Array = jnp.nan) -> jax.Array:
         """Objective of a batch (B, 22) plus ``bound_penalty`` x bound violation; NaN as +inf.
 
         xis, lower and upper are in the planning ``frame`` ((x, y, yaw) in the world).
         """
         total = costs.evaluate_batch(xis, self.basis, terrain, self.vehicle, self.cost,
-                                     frame).total
+                                     frame, time_scale, start_yaw).total
         pos = jnp.einsum('kj,baj->bka', self.basis.W, xis.reshape(xis.shape[0], 2, -1))
         violation = (jnp.sum(jnp.maximum(lower - pos, 0.0), axis=(1, 2))
                      + jnp.sum(jnp.maximum(pos - upper, 0.0), axis=(1, 2)))
         total = total + self.settings.bound_penalty * violation
         return jnp.where(jnp.isnan(total), jnp.inf, total)
 
-    def _search_impl(self, key, xi0, terrain, lower, upper, frame):
+    def _search_impl(self, key, xi0, terrain, lower, upper, frame, time_scale, start_yaw):
         """The CEM loop: the final mean, the best sample, the final largest sigma, the history."""
         s = self.settings
         dim = self._null.shape[1]
@@ -145,7 +148,7 @@ class CEMPlanner:
         def iteration(carry, key):
             mu, sigma, best_xi, best = carry
             z, xis = self.sample(key, xi0, mu, sigma)
-            total = self.batch_cost(xis, terrain, lower, upper, frame)
+            total = self.batch_cost(xis, terrain, lower, upper, frame, time_scale, start_yaw)
             order = jnp.argsort(total)
             elites = z[order[:s.num_elites]]
             mu = s.smoothing * mu + (1.0 - s.smoothing) * elites.mean(axis=0)
@@ -171,15 +174,17 @@ class CEMPlanner:
         world; None: the world).
         """
         frame = np.zeros(3) if frame is None else np.asarray(frame, dtype=float)
-        straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis, packed(problem)))
+        scale, yaw = timing(self.basis, problem)
+        straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis,
+                                                                 packed(problem, scale)))
         lower, upper = problem.lower_xy, problem.upper_xy
         xi0 = self.projector.project(straight if warm is None else np.asarray(warm, float),
                                      b_eq, lower, upper)
         mean, best_xi, spread, history = self._search(
-            key, xi0, terrain, np.asarray(lower), np.asarray(upper), frame)
+            key, xi0, terrain, np.asarray(lower), np.asarray(upper), frame, scale, yaw)
         finalists = np.stack([self.projector.project(np.asarray(xi), b_eq, lower, upper)
                               for xi in (mean, best_xi)])
-        evaluation = jax.device_get(self.evaluate(finalists, terrain, frame))
+        evaluation = jax.device_get(self.evaluate(finalists, terrain, frame, scale, yaw))
         totals = np.where(np.isnan(evaluation.total), np.inf, evaluation.total)
         pick = int(np.argmin(totals))
         return CEMSolution(xi=finalists[pick],

@@ -126,9 +126,20 @@ def boundary_values(basis: TrajectoryBasis,
     return initial_guess(basis, start_pos, start_vel, start_acc, goal), b_eq
 
 
-def packed(problem: PlanningProblem) -> np.ndarray:
-    """(4, 2) start position, velocity, acceleration and goal of a query, for jitted code."""
-    return np.array([problem.start_pos, problem.start_vel, problem.start_acc, problem.goal_pos])
+def timing(basis: TrajectoryBasis, problem: PlanningProblem) -> tuple[float, float]:
+    """(time_scale T0 / T, start yaw or NaN) of a query on a basis of duration T0."""
+    duration = basis.duration if problem.duration is None else problem.duration
+    yaw = np.nan if problem.start_yaw is None else problem.start_yaw
+    return basis.duration / duration, yaw
+
+
+def packed(problem: PlanningProblem, time_scale: float = 1.0) -> np.ndarray:
+    """(4, 2) start position, velocity, acceleration and goal of a query, for jitted code.
+
+    Rates in the basis's time: a plan played ``time_scale`` times faster starts slower.
+    """
+    return np.array([problem.start_pos, np.divide(problem.start_vel, time_scale),
+                     np.divide(problem.start_acc, time_scale ** 2), problem.goal_pos])
 
 
 def null_space_projector(basis: TrajectoryBasis) -> np.ndarray:
@@ -177,23 +188,24 @@ class GradientPlanner:
             settings.learning_rate, settings.iterations, alpha=settings.final_lr_fraction)
         self._optimizer = optax.adam(schedule, b1=settings.momentum)
         self._null = jnp.asarray(null_space_projector(basis))
-        self._step = jax.jit(jax.vmap(self._step_impl, in_axes=(0, 0, None, 0, None)))
+        self._step = jax.jit(jax.vmap(self._step_impl,
+                                      in_axes=(0, 0, None, 0, None, None, None)))
         self._init = jax.jit(jax.vmap(self._optimizer.init))
         self._rank = jax.jit(self._rank_impl)
 
-    def _step_impl(self, xi, opt_state, terrain, warm, frame):
+    def _step_impl(self, xi, opt_state, terrain, warm, frame, time_scale, start_yaw):
         """Value and gradient at xi (poses warm-started), then the optimiser's xi_bar."""
         (value, evaluation), grad = jax.value_and_grad(costs.cost_and_evaluation, has_aux=True)(
             xi, self.basis, terrain, self.vehicle, self.cost, warm,
-            self.settings.warm_iterations, frame)
+            self.settings.warm_iterations, frame, time_scale, start_yaw)
         grad = self._null @ grad
         update, opt_state = self._optimizer.update(grad, opt_state, xi)
         return xi + update, opt_state, value, costs.warm_start(evaluation)
 
-    def _rank_impl(self, candidates, terrain, frame):
+    def _rank_impl(self, candidates, terrain, frame, time_scale, start_yaw):
         """Objective (NaN as +inf) and cold-start evaluation of a batch of candidates."""
         evaluation = costs.evaluate_batch(candidates, self.basis, terrain, self.vehicle,
-                                          self.cost, frame)
+                                          self.cost, frame, time_scale, start_yaw)
         total = jnp.where(jnp.isnan(evaluation.total), jnp.inf, evaluation.total)
         return total, evaluation
 
@@ -218,10 +230,12 @@ class GradientPlanner:
         """
         s = self.settings
         frame = np.zeros(3) if frame is None else np.asarray(frame, dtype=float)
-        straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis, packed(problem)))
+        scale, yaw = timing(self.basis, problem)
+        straight, b_eq = (np.asarray(a) for a in boundary_values(self.basis,
+                                                                 packed(problem, scale)))
         lower, upper = problem.lower_xy, problem.upper_xy
         starts = self.candidates(problem, b_eq, straight, warm)
-        totals, evaluation = self._rank(starts, terrain, frame)
+        totals, evaluation = self._rank(starts, terrain, frame, scale, yaw)
         totals = np.array(totals)
         if warm is None:
             totals[-1] = np.inf  # the straight path's stand-in for the warm start
@@ -236,7 +250,7 @@ class GradientPlanner:
         converged = False
         for _ in range(s.iterations):
             xi_bar, opt_state, value, pose_warm = self._step(
-                xi, opt_state, terrain, pose_warm, frame)
+                xi, opt_state, terrain, pose_warm, frame, scale, yaw)
             value = np.asarray(value)
             history.append(float(np.min(value)))
             better = value < best
@@ -260,7 +274,7 @@ class GradientPlanner:
         best_xi = best_xi[int(np.argmin(best))]
         # The cold evaluation of the result reuses the compiled ranking (a batch of copies).
         _, evaluation = self._rank(np.repeat(best_xi[None], len(starts), axis=0), terrain,
-                                   frame)
+                                   frame, scale, yaw)
         evaluation = jax.tree.map(lambda a: np.asarray(a[0]), evaluation)
         return GDSolution(xi=best_xi, evaluation=evaluation, iterations=len(history),
                           converged=converged, history=tuple(history))

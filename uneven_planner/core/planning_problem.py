@@ -9,6 +9,8 @@ solver sees it: a goal outside the box would otherwise surface as an infeasible 
 from __future__ import annotations
 
 from dataclasses import dataclass
+import math
+from typing import Optional
 
 import jax
 import numpy as np
@@ -55,6 +57,11 @@ class PlanningProblem:
         goal_pos: where the trajectory ends, at rest.
         lower_xy: lower corner of the box bounding every sampled position.
         upper_xy: upper corner of that box (see ``patch_bounds``).
+        duration: the plan's horizon T in seconds; None: the basis's own (the paper's
+            19.8 s). Start velocity and acceleration are in seconds of this horizon.
+        start_yaw: the body's heading at the start, radians; None: the direction the plan
+            leaves in (a start from rest turns onto it). Given, a plan that starts backwards
+            (``start_vel`` against it) drives backwards with that heading.
     """
 
     start_pos: Pair
@@ -63,9 +70,23 @@ class PlanningProblem:
     goal_pos: Pair
     lower_xy: Pair
     upper_xy: Pair
+    duration: Optional[float] = None
+    start_yaw: Optional[float] = None
 
     def __post_init__(self) -> None:
         """Normalise every field to two floats and reject unsolvable queries."""
+        for name in ('duration', 'start_yaw'):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            try:
+                value = float(value)
+            except (TypeError, ValueError):
+                raise PlanningError(f'{name} must be a number, got {value!r}') from None
+            if not math.isfinite(value) or (name == 'duration' and value <= 0.0):
+                raise PlanningError(f'{name} must be a finite{" positive" * (name == "duration")}'
+                                    f' number, got {value!r}')
+            object.__setattr__(self, name, value)
         for name in ('start_pos', 'start_vel', 'start_acc', 'goal_pos', 'lower_xy',
                      'upper_xy'):
             object.__setattr__(self, name, _pair(name, getattr(self, name)))

@@ -10,6 +10,13 @@ time s = t / T in [0, 1]: the sampled matrix W has condition number ~5.5e2 where
 t^i have ~1e14, and the coefficients are control points in metres (the curve stays in their
 convex hull). Derivative matrices are in real time units (chain rule 1 / T per derivative).
 
+Horizon duration: the basis is built for one duration T0 (the paper's 19.8 s), but a plan may
+last any T: time t = (T / T0) t0 maps the basis's time t0 onto the plan's, so positions are
+the same control points, velocities scale by ``time_scale`` s = T0 / T and accelerations by
+s^2. The sampled matrices, the projection QP and its factorisation stay those of T0; only the
+boundary values change (a start velocity v is v / s in the basis's time). The functions that
+return rates take ``time_scale``.
+
 The parameter vector xi = [c_x, c_y] stacks the two axes, shape (2 (order + 1),) = (22,).
 Every function takes jax or numpy arrays, is jit-compatible and accepts leading batch axes
 on xi where it says so.
@@ -104,11 +111,15 @@ def _apply(matrix: jax.Array, coeffs: jax.Array) -> jax.Array:
     return jnp.einsum('kj,...aj->...ka', matrix, coeffs)
 
 
-def evaluate(basis: TrajectoryBasis,
-             xi: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Positions, velocities and accelerations, each (..., K, 2), of xi of shape (..., 22)."""
+def evaluate(basis: TrajectoryBasis, xi: jax.Array,
+             time_scale: jax.Array = 1.0) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Positions, velocities and accelerations, each (..., K, 2), of xi of shape (..., 22).
+
+    ``time_scale`` s = T0 / T plays the basis (duration T0) over a horizon T.
+    """
     c = _axes(basis, xi)
-    return _apply(basis.W, c), _apply(basis.Wd, c), _apply(basis.Wdd, c)
+    return (_apply(basis.W, c), time_scale * _apply(basis.Wd, c),
+            time_scale ** 2 * _apply(basis.Wdd, c))
 
 
 def heading(vel: jax.Array) -> jax.Array:
@@ -143,6 +154,24 @@ def robust_heading(vel: jax.Array, min_speed: float = 1e-2,
     use_next = (prev < 0) | ((nxt < num_steps) & (nxt - idx < idx - prev))
     source = jnp.clip(jnp.where(use_next, nxt, prev), 0, num_steps - 1)
     return jnp.where(moving.any(), raw[source], fallback)
+
+
+def body_heading(vel: jax.Array, min_speed: float = 1e-2, fallback: float = 0.0,
+                 start_yaw: jax.Array = jnp.nan) -> jax.Array:
+    """Heading of the body along a trajectory that may drive backwards, (K,).
+
+    ``robust_heading`` is the direction of travel; a skid-steer body that backs up keeps
+    its heading, and one that stops and reverses (a cusp) does not turn by pi. So the body
+    heading follows the direction of travel modulo pi (each step's change wrapped into
+    [-pi/2, pi/2)), starting from the travel direction or its reverse, whichever is nearer
+    ``start_yaw``. A NaN ``start_yaw`` (the default) starts forward: at a start from rest
+    the robot turns onto the direction it leaves in, as before.
+    """
+    travel = robust_heading(vel, min_speed, fallback)
+    steps = jnp.mod(jnp.diff(travel) + 0.5 * jnp.pi, jnp.pi) - 0.5 * jnp.pi
+    flip = jnp.round((start_yaw - travel[0]) / jnp.pi) * jnp.pi
+    first = travel[0] + jnp.where(jnp.isnan(start_yaw), 0.0, flip)
+    return jnp.concatenate([first[None], first + jnp.cumsum(steps)])
 
 
 def boundary_constraints(basis: TrajectoryBasis, start_pos: jax.Array, start_vel: jax.Array,
@@ -210,27 +239,29 @@ def initial_guess(basis: TrajectoryBasis, start_pos: jax.Array, start_vel: jax.A
 
 
 def kinematic_cost(basis: TrajectoryBasis, xi: jax.Array, eps: float = 1e-3,
-                   w_acc: float = 1.0, w_curv: float = 1.0) -> jax.Array:
+                   w_acc: float = 1.0, w_curv: float = 1.0,
+                   time_scale: jax.Array = 1.0) -> jax.Array:
     """Paper's c_r = sum_k w_acc (ax^2 + ay^2) + w_curv kappa_k^2, for xi of shape (..., 22).
 
     kappa = (vx ay - vy ax) / (vx^2 + vy^2 + eps)^(3/2) is the curvature (1/m), regularised
     by eps (m^2/s^2) where the vehicle is at rest; squared as in DESIGN.md (the paper prints
-    it unsquared, which would reward turning one way).
+    it unsquared, which would reward turning one way). Rates are in the plan's time
+    (``time_scale``).
     """
-    _, vel, acc = evaluate(basis, xi)
+    _, vel, acc = evaluate(basis, xi, time_scale)
     cross = vel[..., 0] * acc[..., 1] - vel[..., 1] * acc[..., 0]
     kappa = cross / (jnp.sum(vel**2, axis=-1) + eps) ** 1.5
     return jnp.sum(w_acc * jnp.sum(acc**2, axis=-1) + w_curv * kappa**2, axis=-1)
 
 
-def controls(basis: TrajectoryBasis, xi: jax.Array,
-             eps: float = 1e-6) -> tuple[jax.Array, jax.Array]:
+def controls(basis: TrajectoryBasis, xi: jax.Array, eps: float = 1e-6,
+             time_scale: jax.Array = 1.0) -> tuple[jax.Array, jax.Array]:
     """Flat outputs to controls: speed |v| (m/s) and yaw rate (rad/s), each (..., K).
 
     yaw_rate = (vx ay - vy ax) / (vx^2 + vy^2 + eps): exact to 1% above 10 sqrt(eps) m/s
     (1 cm/s by default) and going smoothly to 0 at rest instead of dividing noise by noise.
     """
-    _, vel, acc = evaluate(basis, xi)
+    _, vel, acc = evaluate(basis, xi, time_scale)
     speed_sq = jnp.sum(vel**2, axis=-1)
     cross = vel[..., 0] * acc[..., 1] - vel[..., 1] * acc[..., 0]
     return jnp.sqrt(speed_sq), cross / (speed_sq + eps)

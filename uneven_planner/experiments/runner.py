@@ -35,7 +35,7 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: int = 4,
         return _pose(out_dir, samples, seed)
     if name == 'closed-loop':
         from uneven_planner.experiments.closed_loop import run_campaign
-        outcome = run_campaign(out_dir, terrains=pairs)
+        outcome = run_campaign(out_dir, courses=pairs)
         _save(out_dir, 'closed_loop.json', outcome)
         return outcome['table']
     return _planning(name, out_dir, pairs, seed)

@@ -1,48 +1,94 @@
-"""Where to plan to next: the goal if the terrain patch reaches it, else a point towards it.
+"""Where to plan to next: the goal, or the observed, safe point nearest to it in the patch.
 
-The planner models the terrain over a patch of radius ``patch_radius`` around the robot and
-keeps the trajectory inside it, so a far goal is replaced by the point on the straight line
-towards it at ``patch_radius - margin``; replanning as the robot moves walks it to the goal.
+The planner models the terrain over the patch around the robot and keeps the trajectory in
+the region of ``core.planner.goal_aligned_problem``, which reaches ``reach`` metres from the
+patch centre in any direction. The goal is the local goal when it lies within that reach, on
+observed ground (``min_goal_coverage`` of the disc of ``goal_check_radius`` around it), and
+the robot can stand there: at rest, for the heading it arrives with (or 30 deg either side),
+the tip-over margin is at least ``min_tipover_deg`` and the four-wheel residual at most
+``max_residual_m`` on the fit (the planner's own pose model, not a slope limit). Otherwise
+the local goal is the coverage cell nearest to the goal that passes the same tests and is
+``min_progress`` closer to the goal than the start, not a point on the straight ray: behind a
+hill or a ditch the ray's last observed point is on its near flank. A goal that is observed
+but fails the standing test is reported unsafe, and the robot heads for the closest safe
+point instead.
 """
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from dataclasses import dataclass
+from typing import Callable, Optional
 
 import numpy as np
 
+from uneven_planner.nav.coverage import CoverageGrid
 
-def choose_local_goal(robot_xy: Sequence[float], goal_xy: Sequence[float],
-                      patch_radius: float, margin: float,
-                      inside: Callable[[np.ndarray], bool] | None = None,
-                      step: float = 0.1) -> tuple[np.ndarray, bool]:
-    """Return ``(local_goal_xy, is_final)``; ``is_final`` is True when it is the goal itself.
+CANDIDATES = 32  # goal + nearest cells judged per cycle (a fixed shape: compiled once)
+YAW_OFFSETS = np.radians([0.0, 30.0, -30.0])
 
-    ``inside(xy)`` optionally says whether a point is usable (observed by the map, inside the
-    terrain's known area); the candidate is then pulled back towards the robot along the ray,
-    ``step`` metres at a time, until it is. If no point of the ray is usable the robot's own
-    position comes back (not final): there is nowhere known to go, so hold.
+# judge(x (M,), y (M,), yaw (M,)) -> (smallest margin deg (M,), residual m (M,)) at rest.
+Judge = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class LocalGoal:
+    """The choice of one cycle.
+
+    Attributes:
+        point: where to plan to (odom x, y), or None when nowhere qualifies.
+        final: whether ``point`` is the goal itself.
+        goal_unsafe: why the observed goal cannot be stood on, or None.
+        goal_observed: whether the goal lies within reach on observed ground.
+        message: why there is no point (when ``point`` is None).
     """
-    robot = np.asarray(robot_xy, dtype=float)[:2]
-    goal = np.asarray(goal_xy, dtype=float)[:2]
-    reach = float(patch_radius) - float(margin)
-    if not (np.all(np.isfinite(robot)) and np.all(np.isfinite(goal))):
-        raise ValueError('robot and goal positions must be finite')
-    if not np.isfinite(reach) or reach <= 0.0 or margin < 0.0:
-        raise ValueError(f'need patch_radius > margin >= 0, got {patch_radius}, {margin}')
-    if not np.isfinite(step) or step <= 0.0:
-        raise ValueError(f'step must be positive, got {step!r}')
-    offset = goal - robot
-    distance = float(np.hypot(offset[0], offset[1]))
-    if distance <= reach:
-        candidate, is_final = goal, True
-    else:
-        candidate, is_final = robot + offset * (reach / distance), False
-    if inside is None or inside(candidate):
-        return candidate, is_final
-    length = min(distance, reach)
-    for back in np.arange(step, length, step):
-        point = robot + offset * ((length - back) / distance)
-        if inside(point):
-            return point, False
-    return robot.copy(), False
+
+    point: Optional[np.ndarray]
+    final: bool
+    goal_unsafe: Optional[str] = None
+    goal_observed: bool = False
+    message: str = ''
+
+
+def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGrid,
+                      reach: float, judge: Judge, goal_check_radius: float,
+                      min_goal_coverage: float, min_progress: float, min_tipover_deg: float,
+                      max_residual_m: float) -> LocalGoal:
+    """Return the local goal of a cycle planned from ``start`` (see the module docstring)."""
+    start = np.asarray(start, dtype=float)[:2]
+    goal = np.asarray(goal, dtype=float)[:2]
+    center = coverage.center
+    observed = (np.hypot(*(goal - center)) <= reach
+                and coverage.fraction(goal, goal_check_radius) >= min_goal_coverage)
+    centres = coverage.centres().reshape(-1, 2)
+    left = np.hypot(centres[:, 0] - goal[0], centres[:, 1] - goal[1])
+    usable = ((np.hypot(centres[:, 0] - center[0], centres[:, 1] - center[1]) <= reach)
+              & (coverage.fraction_map(goal_check_radius).reshape(-1) >= min_goal_coverage)
+              & (left <= np.hypot(*(start - goal)) - min_progress))
+    order = np.flatnonzero(usable)[np.argsort(left[usable], kind='stable')][:CANDIDATES - 1]
+    points = np.vstack([goal[None], centres[order]])
+    valid = np.zeros(CANDIDATES, dtype=bool)
+    valid[0] = observed
+    valid[1:1 + order.size] = True
+    points = np.vstack([points, np.repeat(goal[None], CANDIDATES - len(points), axis=0)])
+    travel = points - start
+    heading = np.arctan2(travel[:, 1], travel[:, 0])
+    yaws = heading[:, None] + YAW_OFFSETS[None, :]
+    margin, residual = judge(np.repeat(points[:, 0], len(YAW_OFFSETS)),
+                             np.repeat(points[:, 1], len(YAW_OFFSETS)), yaws.reshape(-1))
+    margin = np.asarray(margin).reshape(CANDIDATES, -1)
+    residual = np.asarray(residual).reshape(CANDIDATES, -1)
+    stands = np.any((margin >= min_tipover_deg) & (residual <= max_residual_m), axis=1)
+    if observed and stands[0]:
+        return LocalGoal(goal, True, goal_observed=True)
+    unsafe = None
+    if observed:
+        best = int(np.argmax(margin[0]))
+        unsafe = (f'the goal is unsafe to stand on: tip-over margin {margin[0, best]:.1f} deg '
+                  f'(limit {min_tipover_deg:g}), four-wheel residual '
+                  f'{100 * residual[0, best]:.1f} cm (limit {100 * max_residual_m:g})')
+    safe = np.flatnonzero(valid[1:] & stands[1:])
+    if safe.size:
+        return LocalGoal(points[1 + safe[0]], False, goal_unsafe=unsafe, goal_observed=observed)
+    return LocalGoal(None, False, goal_unsafe=unsafe, goal_observed=observed,
+                     message='no observed ground safe to stand on closer to the goal inside '
+                             'the patch')

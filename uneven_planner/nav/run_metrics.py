@@ -50,3 +50,11 @@ def executed_tipover_deg(track: np.ndarray, vehicle: Optional[Vehicle] = None,
     acc = planar_acceleration(track[:, 0], track[:, 7], track[:, 8], accel_window_s)
     theta = tipover_angles(contacts, com, acc, vehicle.mass)
     return np.degrees(np.asarray(theta))
+
+
+def path_length(track: np.ndarray) -> float:
+    """Planar length (m) of an executed track (K, 9+: t, x, y, ...)."""
+    track = np.asarray(track, dtype=float)
+    if track.ndim != 2 or len(track) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(np.diff(track[:, 1]), np.diff(track[:, 2]))))

@@ -7,6 +7,8 @@ Kanayama-style feedback on the odometry error (e_x, e_y, e_yaw) in the robot fra
     v = v_ff cos(e_yaw) + k_x e_x
     ω = ω_ff + v_ff (k_y e_y + k_yaw sin(e_yaw)) + k_heading sin(e_yaw)
 
+A plan that backs up (a recovery) comes with the body's heading: v_ff is then the signed
+speed along it and the gain on sin(e_yaw) uses |v_ff|, as Kanayama's law needs for reversing.
 The last, speed-independent heading term is an addition to Kanayama's law: planned trajectories
 start and end at rest, where v_ff = 0 would leave a heading error uncorrected, so the robot
 could not turn in place onto a plan that leaves in another direction. With it the linearised
@@ -62,6 +64,7 @@ class TrackingController:
         self.approach_speed = float(approach_speed)
         self.max_dt = float(max_dt)
         self._t: np.ndarray | None = None
+        self._body = False
         self._reached = False
         self._last_time: float | None = None
         self._last_cmd = (0.0, 0.0)
@@ -77,10 +80,12 @@ class TrackingController:
         return self._t is not None
 
     def set_trajectory(self, t: np.ndarray, pos: np.ndarray, vel: np.ndarray,
-                       acc: np.ndarray, start_time: float) -> None:
+                       acc: np.ndarray, start_time: float,
+                       yaw: np.ndarray | None = None) -> None:
         """Follow a new trajectory; sample k is the reference at ``start_time + t[k]``.
 
-        ``t`` (K,) must be strictly increasing, ``pos``/``vel``/``acc`` (K, 2) in odom. The
+        ``t`` (K,) must be strictly increasing, ``pos``/``vel``/``acc`` (K, 2) in odom;
+        ``yaw`` (K,) the body's heading (None: that of the velocity, driving forwards). The
         previous command is kept so the acceleration limits bridge a replan smoothly.
         """
         t = np.asarray(t, dtype=float)
@@ -99,7 +104,13 @@ class TrackingController:
         self._start = float(start_time)
         speed = np.hypot(self._vel[:, 0], self._vel[:, 1])
         moving = speed > _MOVING
-        if moving.any():
+        self._body = yaw is not None
+        if yaw is not None:
+            yaw = np.unwrap(np.asarray(yaw, dtype=float))
+            if yaw.shape != t.shape or not np.all(np.isfinite(yaw)):
+                raise ValueError(f'yaw must be {t.size} finite headings')
+            self._headings = yaw
+        elif moving.any():
             headings = np.unwrap(np.arctan2(self._vel[moving, 1], self._vel[moving, 0]))
             self._headings = np.interp(t, t[moving], headings)
         else:
@@ -127,7 +138,9 @@ class TrackingController:
         pos = h00 * p[k] + h10 * h * v[k] + h01 * p[k + 1] + h11 * h * v[k + 1]
         vel = h00 * v[k] + h10 * h * a[k] + h01 * v[k + 1] + h11 * h * a[k + 1]
         acc = (1.0 - s) * a[k] + s * a[k + 1]
-        if np.hypot(vel[0], vel[1]) > _MOVING:
+        if self._body:
+            heading = float((1.0 - s) * self._headings[k] + s * self._headings[k + 1])
+        elif np.hypot(vel[0], vel[1]) > _MOVING:
             heading = float(np.arctan2(vel[1], vel[0]))
         elif self._headings is not None:
             heading = float((1.0 - s) * self._headings[k] + s * self._headings[k + 1])
@@ -141,12 +154,14 @@ class TrackingController:
         speed = float(np.hypot(vel[0], vel[1]))
         cross = vel[0] * acc[1] - vel[1] * acc[0]
         omega_ff = float(cross / max(speed * speed, _CURVATURE_SPEED**2))
+        if heading is not None and vel[0] * np.cos(heading) + vel[1] * np.sin(heading) < 0.0:
+            speed = -speed  # backing up along the body's heading
         dx, dy = pos[0] - x, pos[1] - y
         c, s = np.cos(yaw), np.sin(yaw)
         e_x, e_y = c * dx + s * dy, -s * dx + c * dy
         e_yaw = 0.0 if heading is None else _wrap(heading - yaw)
         v = speed * np.cos(e_yaw) + self.k_x * e_x
-        omega = (omega_ff + speed * (self.k_y * e_y + self.k_yaw * np.sin(e_yaw))
+        omega = (omega_ff + speed * self.k_y * e_y + abs(speed) * self.k_yaw * np.sin(e_yaw)
                  + self.k_heading * np.sin(e_yaw))
         return float(v), float(omega)
 

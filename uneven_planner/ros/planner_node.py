@@ -55,11 +55,13 @@ from uneven_planner.core.planner import Planner, PlannerConfig
 from uneven_planner.core.terrain import height
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.cloud_codec import CloudError
-from uneven_planner.nav.receding_horizon import base_extrinsics, CycleReport
+from uneven_planner.nav.pose_history import base_extrinsics
+from uneven_planner.nav.receding_horizon import CycleReport
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
-from uneven_planner.nav.receding_horizon import Status, warm_up
+from uneven_planner.nav.receding_horizon import Status
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
+from uneven_planner.nav.warm_up import warm_up
 from uneven_planner.ros.conversions import cloud_to_xyz, make_twist, make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
@@ -75,8 +77,8 @@ NODE_NAME = 'planner_node'
 LOG_REPEAT_S = 10.0  # a repeated kind of bad input is logged at most this often
 PLANNING_POLL_S = 0.05  # wall seconds between checks whether a planning cycle is due
 DEFAULT_CACHE_DIR = Path('~/.cache/uneven_planner/jax')
-_OK_REASONS = ('ok', 'reached', 'no_goal')
-_ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error')
+_OK_REASONS = ('ok', 'reached', 'no_goal', 'recovering')
+_ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error', 'goal_unsafe', 'unreachable', 'stuck')
 
 
 NODE_PARAMETERS = (
@@ -90,7 +92,7 @@ NODE_PARAMETERS = (
     ParamSpec('twist_stamped', False,
               'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'),
     ParamSpec('control_rate_hz', 25.0, 'cmd_vel rate (steady clock)', 20.0, 200.0),
-    ParamSpec('replan_period_s', 1.0, 'ROS-time seconds between planning cycles (each checks '
+    ParamSpec('replan_period_s', 0.5, 'ROS-time seconds between planning cycles (each checks '
               'the inputs and re-plans when due)', 0.1, 60.0),
     ParamSpec('map_update_rate_hz', 10.0, 'how often the newest cloud is added to the map '
               '(older unprocessed ones are dropped)', 0.5, 100.0),
@@ -122,8 +124,6 @@ RECEDING_DESCRIPTIONS = {
     'min_goal_coverage': ('observed fraction of that disc', 0.0, 1.0),
     'min_progress': ('a local goal must be this much closer to the goal than the start, m',
                      0.01, 5.0),
-    'max_goal_slope_deg': ('steepest fitted slope accepted at a (local) goal, deg',
-                           0.0, 60.0),
     'odom_timeout_s': ('older odometry stops the robot, s', 0.01, 60.0),
     'cloud_timeout_s': ('with no cloud stamped this recently the robot stops, s',
                         0.05, 600.0),
@@ -133,8 +133,17 @@ RECEDING_DESCRIPTIONS = {
     'safety_horizon_s': ('how far ahead a plan is checked, s', 0.1, 600.0),
     'replan_lead_s': ('a new plan starts this long after its cycle began (~ the replan '
                       'latency), s', 0.0, 10.0),
-    'replan_remaining_s': ('a plan to a local goal is kept until this much of it remains '
-                           '(above the horizon: re-plan every cycle), s', 0.0, 1000.0),
+    'region_half_width': ('half width of the planning region across the travel, m',
+                          0.1, 10.0),
+    'nominal_speed': ('speed a plan horizon is sized for, m/s (0: the fixed horizon)',
+                      0.0, 10.0),
+    'nominal_accel': ('ramps of that sizing, m/s^2', 0.01, 10.0),
+    'min_horizon_s': ('shortest plan horizon, s', 0.1, 100.0),
+    'stuck_time_s': ('no progress this long starts a recovery, then ends the goal, s',
+                     0.5, 3600.0),
+    'stuck_progress_m': ('what counts as progress towards the goal, m', 0.01, 10.0),
+    'recoveries': ('back-off manoeuvres before a goal is given up', 0, 100),
+    'recovery_distance': ('how far a recovery backs off, m', 0.05, 5.0),
     'max_tracking_error': ('farther from the reference, re-plan from odometry, m',
                            0.01, 100.0),
     'refit_distance': ('re-use the terrain fit within this distance when no cloud came, m',

@@ -16,6 +16,7 @@ from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import PointCloud2
 
+from uneven_planner.nav.gates import TERMINAL
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.ros.conversions import odometry_to_state, stamp_to_sec
 
@@ -48,6 +49,8 @@ class SimMonitor(Node):
         self._last_cycle: Optional[int] = None
         self._status_counts: dict[str, int] = {}
         self._planner_status = ''
+        self.planner_outcome: Optional[str] = None  # a terminal status of the planner
+        self.planner_message = ''
         self._planner_ready = False
         self._plans: list[dict] = []
         self._plan_count = 0
@@ -118,6 +121,9 @@ class SimMonitor(Node):
                 continue
             reason = values.get('status', status.message)
             self._planner_status = reason
+            if reason in TERMINAL and self._goal_msg is not None:
+                self.planner_outcome = reason
+                self.planner_message = status.message
             self._planner_ready = self._planner_ready or values.get('ready') == 'true'
             cycle = values.get('cycle')
             try:

@@ -5,8 +5,9 @@ Both nodes are started as child processes (their console scripts ``husky_sim_nod
 ROS_DOMAIN_ID, so they talk over real ROS 2 topics exactly as on a robot;
 this process only watches the topics (and records them with ``--bag``), sends the goal on
 ``goal_pose`` once the planner drives ``cmd_vel`` (it does so only after its JAX functions
-are compiled), and ends the run on reached, tipped or timeout. Every child is stopped for sure:
-SIGINT, a bounded wait, then SIGKILL of its whole process group.
+are compiled), and ends the run on reached, tipped, the planner giving the goal up
+(``goal_unsafe``, ``unreachable``, ``stuck``: its diagnostics say so) or timeout. Every
+child is stopped for sure: SIGINT, a bounded wait, then SIGKILL of its whole process group.
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from typing import IO, Optional
 import numpy as np
 
 from uneven_planner.errors import UserError
-from uneven_planner.nav.run_metrics import executed_tipover_deg
+from uneven_planner.nav.run_metrics import executed_tipover_deg, path_length
 from uneven_planner.nav.stats import percentiles
 
 STARTUP_TIMEOUT_S = 300.0  # wall seconds for both nodes to come up (JAX compilation included)
@@ -181,6 +182,9 @@ def _watch(run: SimRun, children: list, log_dir: Path) -> dict:
             if monitor.at_rest_near(run.goal, run.goal_tolerance_m):
                 outcome = 'reached'
                 break
+            if monitor.planner_outcome is not None:
+                outcome = monitor.planner_outcome
+                break
             if elapsed > run.timeout_s or time.monotonic() - wall_goal > 3 * run.timeout_s + 60:
                 break
             dead = [c.name for c in children if not c.alive()]
@@ -205,12 +209,18 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
             if final is not None else float('nan'))
     latency = percentiles(monitor.replan_latencies_ms)
     cmd_sim, cmd_wall = monitor.cmd_rates()
+    duration = float(track[-1, 0] - t_goal) if len(track) else 0.0
+    path = path_length(track)
     return {
         'reached': outcome == 'reached',
         'tipped': outcome == 'tipped',
         'outcome': outcome,
         'final_distance_m': dist,
-        'time_s': float(track[-1, 0] - t_goal) if len(track) else 0.0,
+        'time_s': duration,
+        'path_length_m': path,
+        'mean_speed_mps': path / duration if duration > 0 else 0.0,
+        'replans_per_s': len(monitor.replan_latencies_ms) / duration if duration > 0 else 0.0,
+        'planner_message': monitor.planner_message,
         'wall_time_s': wall_s,
         'startup_s': startup_s,
         'min_tipover_angle_deg': float(theta.min()) if len(theta) else None,

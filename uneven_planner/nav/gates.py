@@ -1,0 +1,109 @@
+"""What may stop the robot: the input gate, and the checks every plan passes (new or kept).
+
+The robot moves only while the status is 'ok' (or 'recovering', backing off): stale or
+missing inputs, a reached or given-up goal, and a plan that fails its checks all command
+(0, 0) with the reason. A plan passes when it is finite, the optimiser says ok, and over the
+next ``safety_horizon_s`` (all of it for a plan to the goal) its smallest tip-over margin is
+at least ``min_tipover_deg`` and its four-wheel residual at most ``max_residual_m``. A kept
+plan is checked again, from the present on, against every new terrain fit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Any, Optional
+
+import numpy as np
+
+# Reasons, most urgent first; every one but 'ok', 'recovering' and 'planning' commands (0, 0).
+REASONS = ('no_odom', 'stale_odom', 'no_goal', 'reached', 'goal_unsafe', 'unreachable',
+           'stuck', 'no_cloud', 'low_coverage', 'infeasible', 'unsafe', 'planner_error',
+           'planning', 'recovering', 'ok')
+# Reasons that end a goal: the robot stays stopped until a new goal (the run's outcome).
+TERMINAL = ('goal_unsafe', 'unreachable', 'stuck')
+
+
+@dataclass(frozen=True)
+class Status:
+    """Why the robot moves or not: a machine-readable ``reason`` and a human ``message``."""
+
+    reason: str
+    message: str
+
+    @property
+    def moving(self) -> bool:
+        """Tell whether this status lets the controller command motion."""
+        return self.reason in ('ok', 'recovering')
+
+    @property
+    def terminal(self) -> bool:
+        """Tell whether the goal was given up for this reason (a named outcome)."""
+        return self.reason in TERMINAL
+
+
+def input_gate(now: float, odom: Any, odom_stamp: float, goal: Optional[np.ndarray],
+               cloud_stamp: float, odom_timeout_s: float,
+               cloud_timeout_s: float) -> Optional[Status]:
+    """Return the input problem that forbids motion at ``now``, or None.
+
+    Odometry: present, not older than ``odom_timeout_s`` and not from the future (a clock
+    mismatch); a goal; a cloud stamped within ``cloud_timeout_s``.
+    """
+    if odom is None:
+        return Status('no_odom', 'no odometry received yet')
+    age = now - odom_stamp
+    if age > odom_timeout_s:
+        return Status('stale_odom', f'odometry is {age:.2f} s old (limit {odom_timeout_s:g} s)')
+    if age < -odom_timeout_s:
+        return Status('stale_odom', f'odometry is stamped {-age:.2f} s in the future: '
+                      'a clock mismatch (use_sim_time?)')
+    if goal is None:
+        return Status('no_goal', 'no goal received yet')
+    cloud_age = now - cloud_stamp
+    if not math.isfinite(cloud_age):
+        return Status('no_cloud', 'no point cloud received yet')
+    if abs(cloud_age) > cloud_timeout_s:
+        return Status('no_cloud', f'newest point cloud is {cloud_age:.2f} s old '
+                      f'(limit {cloud_timeout_s:g} s)')
+    return None
+
+
+def finite_result(result: Any) -> bool:
+    """Tell whether every trajectory and pose array of a PlanResult is finite."""
+    arrays = [result.times, result.pos, result.vel, result.acc, result.yaw, result.theta,
+              result.poses.z, result.poses.roll, result.poses.pitch, result.poses.residual]
+    return all(np.all(np.isfinite(np.asarray(a))) for a in arrays)
+
+
+def margins_ahead(theta: np.ndarray, residual: np.ndarray,
+                  mask: np.ndarray) -> tuple[float, float]:
+    """Return the smallest margin (deg) and the largest residual (m) of the masked samples."""
+    theta = np.asarray(theta, dtype=float)[mask]
+    residual = np.asarray(residual, dtype=float)[mask]
+    return float(np.degrees(theta.min())), float(residual.max())
+
+
+def check_margins(margin_deg: float, residual_m: float, min_tipover_deg: float,
+                  max_residual_m: float, what: str = 'ahead') -> Optional[Status]:
+    """Return 'unsafe' with the failing limit, or None when both hold."""
+    if not margin_deg >= min_tipover_deg:
+        return Status('unsafe', f'tip-over margin {margin_deg:.1f} deg {what} (limit '
+                      f'{min_tipover_deg:g} deg)')
+    if not residual_m <= max_residual_m:
+        return Status('unsafe', f'four-wheel contact residual {100 * residual_m:.1f} cm '
+                      f'{what} (limit {100 * max_residual_m:g} cm)')
+    return None
+
+
+def check_result(result: Any, mask: np.ndarray, min_tipover_deg: float,
+                 max_residual_m: float) -> tuple[Optional[Status], Optional[float],
+                                                 Optional[float]]:
+    """Return (why a new plan is rejected or None, its margin ahead, its residual ahead)."""
+    if not finite_result(result):
+        return Status('planner_error', 'the optimiser diverged (non-finite trajectory)'), \
+            None, None
+    if not bool(result.ok):
+        return Status('infeasible', 'the optimiser found no feasible trajectory'), None, None
+    margin, residual = margins_ahead(result.theta, result.poses.residual, mask)
+    return check_margins(margin, residual, min_tipover_deg, max_residual_m), margin, residual

@@ -1,0 +1,75 @@
+"""An installed plan as the controller's reference: planar samples on one clock."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Reference:
+    """A plan's planar samples; sample k applies at ``start_time + t[k]``.
+
+    Attributes:
+        t: (K,) seconds from the plan's start.
+        pos, vel, acc: (K, 2) odom positions, velocities, accelerations.
+        yaw: (K,) the body's heading (a plan that backs up keeps it).
+        start_time: when sample 0 applies.
+        final: whether the plan ends at the goal itself.
+        result: the planner's PlanResult (re-checked against new terrain fits).
+    """
+
+    t: np.ndarray
+    pos: np.ndarray
+    vel: np.ndarray
+    acc: np.ndarray
+    yaw: np.ndarray
+    start_time: float
+    final: bool = False
+    result: Any = None
+
+    @classmethod
+    def from_result(cls, result: Any, start_time: float, final: bool) -> 'Reference':
+        """Return the reference of a PlanResult whose sample 0 applies at ``start_time``."""
+        return cls(t=np.asarray(result.times, dtype=float),
+                   pos=np.asarray(result.pos, dtype=float),
+                   vel=np.asarray(result.vel, dtype=float),
+                   acc=np.asarray(result.acc, dtype=float),
+                   yaw=np.unwrap(np.asarray(result.yaw, dtype=float)),
+                   start_time=float(start_time), final=final, result=result)
+
+    @property
+    def end_time(self) -> float:
+        """Return when the plan ends (at rest at its last sample)."""
+        return self.start_time + float(self.t[-1])
+
+    def state_at(self, when: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Return position, velocity and acceleration at ``when`` (at rest after the end)."""
+        tau = when - self.start_time
+        t = self.t
+        if tau >= t[-1]:
+            return self.pos[-1].copy(), np.zeros(2), np.zeros(2)
+        k = int(np.clip(np.searchsorted(t, tau, side='right') - 1, 0, t.size - 2))
+        h = t[k + 1] - t[k]
+        s = float(np.clip((tau - t[k]) / h, 0.0, 1.0))
+        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+        p, v, a = self.pos, self.vel, self.acc
+        pos = h00 * p[k] + h10 * h * v[k] + h01 * p[k + 1] + h11 * h * v[k + 1]
+        vel = h00 * v[k] + h10 * h * a[k] + h01 * v[k + 1] + h11 * h * a[k + 1]
+        acc = (1.0 - s) * a[k] + s * a[k + 1]
+        return pos, vel, acc
+
+    def yaw_at(self, when: float) -> float:
+        """Return the body's heading at ``when`` (linear between samples)."""
+        return float(np.interp(when - self.start_time, self.t, self.yaw))
+
+    def ahead(self, since: float, horizon: float) -> np.ndarray:
+        """Return the mask of samples from ``since`` to ``horizon`` seconds after it."""
+        tau = self.t + self.start_time - since
+        keep = (tau >= -1e-9) & (tau <= horizon)
+        if not keep.any():
+            keep[-1] = True  # past its end the plan stands at its last sample
+        return keep
