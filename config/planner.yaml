@@ -44,6 +44,9 @@ planner_node:
     min_tipover_deg: 10.0           # smallest accepted tip-over margin ahead and at goals
     max_residual_m: 0.08            # largest accepted four-wheel residual ahead ('unsafe')
     safety_horizon_s: 10.0          # s of each plan that are checked (all of a final plan)
+    max_attitude_deg: 30.0          # largest predicted roll / pitch ahead ('unsafe')
+    max_misfit_m: 0.15              # m, largest terrain-model misfit to observed ground
+                                    # around a plan or a goal ('unsafe', 'goal_unsafe')
 
     # --- re-planning ---------------------------------------------------------------------
     replan_lead_s: 0.3              # s, least lead: a new plan takes over this long after its

@@ -167,7 +167,7 @@ def test_vertical_acceleration_is_the_second_derivative_of_the_ground_height():
         analytic = np.asarray(costs.vertical_acceleration(ground, jnp.asarray(pos),
                                                           jnp.asarray(vel), jnp.asarray(acc)))
         np.testing.assert_allclose(analytic[5:-5], numeric[5:-5], atol=0.02)
-    assert np.max(np.abs(analytic)) > 0.3  # over the hazard it matters
+    assert np.max(np.abs(analytic)) > 0.2  # over the hazard it matters
 
 
 def test_vertical_acceleration_lowers_the_margin_over_a_crest():

@@ -129,3 +129,19 @@ def test_rejects_bad_trajectories_and_parameters():
     for kwargs in ({'v_max': 0.0}, {'k_y': -1.0}, {'goal_tolerance': float('nan')}):
         with pytest.raises(ValueError):
             TrackingController(**kwargs)
+
+
+def test_backing_up_along_the_body_heading():
+    """A plan that reverses carries the body's heading: the robot backs up, never turns."""
+    t, pos, vel, acc = arc_reference(radius=3.0, length=2.0, duration=6.0)
+    pos, vel, acc = -pos * [1, -1], -vel * [1, -1], -acc * [1, -1]  # mirrored: backwards
+    yaw = np.unwrap(np.arctan2(vel[:, 1], vel[:, 0]) + np.pi)
+    yaw[0], yaw[-1] = yaw[1], yaw[-2]
+    controller = TrackingController()
+    controller.set_trajectory(t, pos, vel, acc, start_time=0.0, yaw=yaw)
+    poses, commands = simulate(controller, (0.0, 0.0, 0.0), 7.0)
+    assert commands[5:80, 1].max() < 0.0 and commands[:, 1].min() < -0.3  # reversing
+    assert np.abs(poses[:, 3]).max() < 1.0  # no half turn
+    assert np.hypot(poses[-1, 1] - pos[-1, 0], poses[-1, 2] - pos[-1, 1]) < 0.1
+    with pytest.raises(ValueError, match='yaw'):
+        controller.set_trajectory(t, pos, vel, acc, 0.0, yaw=yaw[:-1])

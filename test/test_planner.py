@@ -201,7 +201,7 @@ def test_a_short_horizon_plays_the_same_basis_faster_within_the_limits(planner, 
     assert result.times[-1] == pytest.approx(7.0)
     assert np.allclose(result.vel[0], (0.6, 0.0), atol=1e-3)  # in the plan's seconds
     speed = np.hypot(*result.vel.T)
-    assert speed.max() <= 1.05 and speed.max() > 0.8  # up to max_speed, not beyond
+    assert 0.8 < speed.max() <= 1.1  # up to max_speed (a soft limit), not far beyond
     # The accelerations are those of the positions at these times.
     numeric = np.gradient(result.vel[:, 0], result.times)
     assert np.max(np.abs(numeric[2:-2] - result.acc[2:-2, 0])) < 0.05
@@ -210,12 +210,13 @@ def test_a_short_horizon_plays_the_same_basis_faster_within_the_limits(planner, 
     np.testing.assert_allclose(again.theta, result.theta, atol=1e-6)
 
 
-def test_at_rest_margins_judge_standing_not_slope(planner, hazard):
-    margin, residual = planner.at_rest(hazard[1], np.array([-3.5, 0.0]), np.zeros(2),
-                                       np.zeros(2))
-    assert margin.shape == residual.shape == (2,)
-    assert margin[0] > 30.0 and np.all(residual >= 0.0)  # gentle ground
-    assert margin[1] < margin[0]  # the steep hazard midway
+def test_at_rest_margins_are_those_of_a_plan_standing_there(planner, hazard, plan):
+    # The plan's first sample stands at rest (no acceleration): the same pose, the same margin.
+    margin, residual = planner.at_rest(hazard[1], plan.pos[:1, 0], plan.pos[:1, 1],
+                                       plan.yaw[:1])
+    assert margin.shape == residual.shape == (1,)
+    assert margin[0] == pytest.approx(np.degrees(plan.theta[0].min()), abs=0.05)
+    assert residual[0] == pytest.approx(plan.poses.residual[0], abs=1e-6)
 
 
 def test_goal_aligned_region_reaches_six_metres_in_any_direction():

@@ -610,3 +610,19 @@ def test_warm_up_that_cannot_plan_says_why():
     planner.override = {'theta': np.full((100, 4), 0.01)}
     with pytest.raises(RuntimeError, match='warm-up: no plan .*tip-over margin'):
         warm_up(planner, VEHICLE)
+
+
+def test_a_wall_the_fit_smooths_over_is_refused():
+    xs = np.arange(-12.0, 12.0, 0.1)
+    gx, gy = np.meshgrid(xs, xs)
+    step = np.where(np.abs(gx - 1.0) < 0.3, 1.5, 0.0)  # a 1.5 m wall 0.6 m thick at x = 1
+    cloud = np.column_stack([gx.ravel(), gy.ravel(), step.ravel()])
+    rh = make_rh()
+    rh.on_odom(State(-2.0, 0.0), 1.0)
+    rh.on_cloud(cloud, 1.0)
+    rh.set_goal((3.0, 0.0), 1.0)  # beyond the wall, within reach
+    report = rh.cycle(1.0)
+    # The fit's margins look fine (the double's), but the model misses the wall.
+    assert report.status.reason == 'unsafe' and not report.planned
+    assert 'misses the observed ground' in report.status.message
+    assert rh.command(1.0)[:2] == (0.0, 0.0)

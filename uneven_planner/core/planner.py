@@ -432,7 +432,8 @@ def goal_aligned_problem(center: tuple[float, float], start_pos: tuple[float, fl
     patch disc less ``margin`` (radius r = radius - margin), elongated towards the goal: half
     sizes (L, W) with L^2 + W^2 = r^2 and W = ``half_width`` (6.08 m x 2 m for a 7 m patch
     less 0.6 m; the axis-aligned square is 4.5 m x 4.5 m), narrowed where a goal lies beyond
-    L, so any goal up to ~r from the centre, in any direction, can be planned to.
+    L and widened where the start-goal line passes farther than W from the centre, so any
+    goal up to ~r from the centre, in any direction, can be planned to.
 
     Returns:
         (problem, frame): pass both to ``Planner.plan``; PlanningError for a start or goal
@@ -455,7 +456,8 @@ def goal_aligned_problem(center: tuple[float, float], start_pos: tuple[float, fl
     start, goal = local(start_pos, center), local(goal_pos, center)
     along = max(abs(start[0]), abs(goal[0])) + 0.02
     lateral = abs(start[1]) + 0.02  # start and goal share it: the x axis is along them
-    width = min(half_width, math.sqrt(max(reach ** 2 - along ** 2, 0.0)))
+    widest = math.sqrt(max(reach ** 2 - along ** 2, 0.0))
+    width = min(max(half_width, lateral), widest)
     if width < lateral:
         raise PlanningError(
             f'goal ({goal_pos[0]:.2f}, {goal_pos[1]:.2f}) is beyond the planning region: the '

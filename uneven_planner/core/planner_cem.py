@@ -110,10 +110,11 @@ class CEMPlanner:
         eigval, eigvec = np.linalg.eigh(null_space_projector(basis))
         self._null = jnp.asarray(eigvec[:, eigval > 0.5])  # (22, 22 - rank A_eq), orthonormal
         self._search = jax.jit(self._search_impl)
-        # evaluate(xis (B, 22), terrain, frame (3,), time_scale, start_yaw): jitted cold
+        # evaluate(xis (B, 22), terrain, frame (3,)[, time_scale, start_yaw]): jitted cold
         # ``costs.evaluate_batch``.
-        self.evaluate = jax.jit(lambda xis, terrain, frame, scale, yaw: costs.evaluate_batch(
-            xis, basis, terrain, vehicle, cost, frame, scale, yaw))
+        self.evaluate = jax.jit(
+            lambda xis, terrain, frame, scale=1.0, yaw=jnp.nan: costs.evaluate_batch(
+                xis, basis, terrain, vehicle, cost, frame, scale, yaw))
 
     def sample(self, key: jax.Array, xi0: jax.Array, mean: jax.Array,
                std: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -6,8 +6,10 @@ Q3 (``experiment cem``): the gradient planner against CEM with batches of 100 an
 worst-case tip-over angle and the solve time after compilation.
 
 As on the robot, each query's terrain model is fitted over the 7 m patch around ``center``
-(the start unless given) and the positions are bounded by the box inscribed in that patch,
-less the vehicle's reach; a start or goal outside it is a one-line error.
+(the start unless given) and the positions are bounded by the region of
+``goal_aligned_problem``: a rectangle aligned with the start-goal line inside that patch less
+the vehicle's reach, so any goal up to ~6.4 m from the centre can be planned to; a start or
+goal outside it is a one-line error.
 """
 
 from __future__ import annotations
@@ -19,8 +21,9 @@ from typing import Optional, Sequence
 import numpy as np
 
 from uneven_planner.core.patch import fit_patch, footprint_reach, require_in_patch
-from uneven_planner.core.planner import Planner, PlannerConfig, PlanResult
-from uneven_planner.core.planning_problem import patch_bounds, PlanningProblem
+from uneven_planner.core.planner import (Frame, goal_aligned_problem, Planner, PlannerConfig,
+                                         PlanResult)
+from uneven_planner.core.planning_problem import PlanningProblem
 from uneven_planner.core.terrain import FourierTerrain, PATCH_RADIUS
 from uneven_planner.core.terrain_file import TerrainGrid
 from uneven_planner.core.vehicle import Vehicle
@@ -36,21 +39,21 @@ class Query:
 
 
 def make_problem(grid: TerrainGrid, query: Query,
-                 vehicle: Vehicle) -> PlanningProblem:
-    """The PlanningProblem of ``query`` (at rest at the start), checked against the patch."""
+                 vehicle: Vehicle) -> tuple[PlanningProblem, Frame]:
+    """The query (at rest at the start) in its goal-aligned frame, checked against the patch."""
     reach = footprint_reach(vehicle)
     require_in_patch(np.array([query.start, query.goal]), query.center, PATCH_RADIUS, grid,
                      'point (start, goal)', reach=reach)
-    lower, upper = patch_bounds(query.center, PATCH_RADIUS, margin=reach)
-    return PlanningProblem(query.start, (0.0, 0.0), (0.0, 0.0), query.goal, lower, upper)
+    return goal_aligned_problem(query.center, query.start, (0.0, 0.0), (0.0, 0.0),
+                                query.goal, PATCH_RADIUS, margin=reach)
 
 
 def plan_query(planner: Planner, grid: TerrainGrid,
                query: Query) -> tuple[PlanResult, FourierTerrain]:
     """Fit the patch around the query's centre and plan it."""
-    problem = make_problem(grid, query, planner.vehicle)
+    problem, frame = make_problem(grid, query, planner.vehicle)
     terrain = fit_patch(grid, query.center)
-    return planner.plan(terrain, problem), terrain
+    return planner.plan(terrain, problem, frame=frame), terrain
 
 
 def compiled_planner(config: PlannerConfig, vehicle: Optional[Vehicle] = None) -> Planner:

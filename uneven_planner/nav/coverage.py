@@ -4,12 +4,17 @@ A 16-channel LiDAR leaves rings of returns, so the rolling map's 0.1 m cells are
 even where the ground is well observed; coverage is therefore measured on coarse cells
 (``coverage_cell``, 0.5 m): the patch must be ``min_patch_coverage`` covered, the disc of
 ``goal_check_radius`` around a local goal ``min_goal_coverage``.
+
+The same cells hold the terrain model's misfit (``add_misfit``): the largest distance between
+an observed point and the fitted surface. The Fourier patch cannot follow a steep wall or a
+step, and there its margins and residuals are those of a gentle slope; where the misfit is
+large the model is not to be trusted, whatever it says.
 """
 
 from __future__ import annotations
 
 import math
-from typing import Sequence
+from typing import Any, Sequence
 
 import numpy as np
 from scipy import ndimage
@@ -30,7 +35,34 @@ class CoverageGrid:
         ij += self._n
         inside = np.all((ij >= 0) & (ij < size), axis=1)
         self._occupied[ij[inside, 0], ij[inside, 1]] = True
+        self._misfit = np.zeros((size, size))
         self.patch_fraction = self.fraction(self.center, radius)
+
+    def _cells(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the cell indices of (M, 2+) points and whether each lies in the grid."""
+        ij = np.floor((np.asarray(xy)[:, :2] - self.center) / self.cell).astype(np.int64)
+        ij += self._n
+        return ij, np.all((ij >= 0) & (ij < self._occupied.shape[0]), axis=1)
+
+    def add_misfit(self, points: np.ndarray, misfit: np.ndarray) -> None:
+        """Keep, per cell, the largest misfit (m) of the (M, 2+) points in it."""
+        ij, inside = self._cells(points)
+        np.maximum.at(self._misfit, (ij[inside, 0], ij[inside, 1]),
+                      np.asarray(misfit, dtype=float)[inside])
+
+    def misfit_map(self, radius: float) -> np.ndarray:
+        """Return, for every cell, the largest misfit of the cells within ``radius``."""
+        span = int(math.ceil(radius / self.cell))
+        offsets = np.arange(-span, span + 1)
+        disc = offsets[:, None] ** 2 + offsets[None, :] ** 2 <= (radius / self.cell) ** 2
+        return ndimage.maximum_filter(self._misfit, footprint=disc, mode='constant', cval=0.0)
+
+    def misfit_at(self, xy: np.ndarray, radius: float) -> np.ndarray:
+        """Return the largest misfit within ``radius`` of each of the (M, 2) points (m)."""
+        ij, inside = self._cells(xy)
+        out = np.zeros(len(ij))
+        out[inside] = self.misfit_map(radius)[ij[inside, 0], ij[inside, 1]]
+        return out
 
     def fraction(self, xy: Sequence[float], radius: float) -> float:
         """Return the fraction of the cells centred within ``radius`` of ``xy`` that are hit."""
@@ -65,3 +97,13 @@ class CoverageGrid:
                 <= (radius / self.cell) ** 2).astype(float)
         hits = ndimage.correlate(self._occupied.astype(float), disc, mode='constant', cval=0.0)
         return hits / disc.sum()
+
+
+def model_misfit(terrain: Any, points: np.ndarray) -> np.ndarray:
+    """|z - f(x, y)| of (M, 3) points against a fitted FourierTerrain, in NumPy (any M)."""
+    points = np.asarray(points, dtype=float)
+    center = np.asarray(terrain.center, dtype=float)
+    uv = points[:, :2] - center
+    z = (np.cos(uv @ np.asarray(terrain.cos_freqs, dtype=float).T) @ np.asarray(terrain.a)
+         + np.sin(uv @ np.asarray(terrain.sin_freqs, dtype=float).T) @ np.asarray(terrain.b))
+    return np.abs(points[:, 2] - z)

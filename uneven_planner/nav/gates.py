@@ -4,8 +4,10 @@ The robot moves only while the status is 'ok' (or 'recovering', backing off): st
 missing inputs, a reached or given-up goal, and a plan that fails its checks all command
 (0, 0) with the reason. A plan passes when it is finite, the optimiser says ok, and over the
 next ``safety_horizon_s`` (all of it for a plan to the goal) its smallest tip-over margin is
-at least ``min_tipover_deg`` and its four-wheel residual at most ``max_residual_m``. A kept
-plan is checked again, from the present on, against every new terrain fit.
+at least ``min_tipover_deg``, its four-wheel residual at most ``max_residual_m``, its
+predicted roll and pitch at most ``max_attitude_deg`` (the grade the base can hold) and the
+terrain model's misfit to the observed points around its path at most ``max_misfit_m``. A
+kept plan is checked again, from the present on, against every new terrain fit.
 """
 
 from __future__ import annotations
@@ -96,9 +98,33 @@ def check_margins(margin_deg: float, residual_m: float, min_tipover_deg: float,
     return None
 
 
+def check_attitude(poses: Any, mask: np.ndarray, max_attitude_deg: float,
+                   what: str = 'ahead') -> Optional[Status]:
+    """Return 'unsafe' where the predicted roll or pitch exceeds the base's grade, or None.
+
+    The force-angle margin says when the body tips, not when its wheels slip: a steep
+    descent head-on keeps a front margin of tens of degrees on a slope no skid steer holds.
+    """
+    steepest = float(np.degrees(max(np.max(np.abs(np.asarray(poses.roll)[mask])),
+                                    np.max(np.abs(np.asarray(poses.pitch)[mask])))))
+    if steepest > max_attitude_deg:
+        return Status('unsafe', f'roll or pitch {steepest:.0f} deg {what} (limit '
+                      f'{max_attitude_deg:g} deg)')
+    return None
+
+
+def check_misfit(misfit_m: float, max_misfit_m: float, what: str = 'ahead') -> Optional[Status]:
+    """Return 'unsafe' where the terrain model misses the observed ground, or None."""
+    if misfit_m > max_misfit_m:
+        return Status('unsafe', f'the terrain model misses the observed ground by '
+                      f'{100 * misfit_m:.0f} cm {what} (limit {100 * max_misfit_m:g} cm): '
+                      'too steep or rough for it')
+    return None
+
+
 def check_result(result: Any, mask: np.ndarray, min_tipover_deg: float,
-                 max_residual_m: float) -> tuple[Optional[Status], Optional[float],
-                                                 Optional[float]]:
+                 max_residual_m: float, max_attitude_deg: float = 90.0
+                 ) -> tuple[Optional[Status], Optional[float], Optional[float]]:
     """Return (why a new plan is rejected or None, its margin ahead, its residual ahead)."""
     if not finite_result(result):
         return Status('planner_error', 'the optimiser diverged (non-finite trajectory)'), \
@@ -106,4 +132,6 @@ def check_result(result: Any, mask: np.ndarray, min_tipover_deg: float,
     if not bool(result.ok):
         return Status('infeasible', 'the optimiser found no feasible trajectory'), None, None
     margin, residual = margins_ahead(result.theta, result.poses.residual, mask)
-    return check_margins(margin, residual, min_tipover_deg, max_residual_m), margin, residual
+    status = (check_margins(margin, residual, min_tipover_deg, max_residual_m)
+              or check_attitude(result.poses, mask, max_attitude_deg))
+    return status, margin, residual

@@ -3,10 +3,14 @@
 The planner models the terrain over the patch around the robot and keeps the trajectory in
 the region of ``core.planner.goal_aligned_problem``, which reaches ``reach`` metres from the
 patch centre in any direction. The goal is the local goal when it lies within that reach, on
-observed ground (``min_goal_coverage`` of the disc of ``goal_check_radius`` around it), and
+observed ground (every coverage cell within the vehicle's reach plus one cell holds points, and
+``min_goal_coverage`` of the disc of ``goal_check_radius`` around it: an unobserved cell next
+to observed ones may be the hidden wall of a pit), and
 the robot can stand there: at rest, for the heading it arrives with (or 30 deg either side),
 the tip-over margin is at least ``min_tipover_deg`` and the four-wheel residual at most
-``max_residual_m`` on the fit (the planner's own pose model, not a slope limit). Otherwise
+``max_residual_m`` on the fit (the planner's own pose model, not a slope limit), and the fit
+follows the observed ground there to ``max_misfit_m`` (a steep wall it smooths over is no
+place to stand). Otherwise
 the local goal is the coverage cell nearest to the goal that passes the same tests and is
 ``min_progress`` closer to the goal than the start, not a point on the straight ray: behind a
 hill or a ditch the ray's last observed point is on its near flank. A goal that is observed
@@ -52,17 +56,26 @@ class LocalGoal:
 def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGrid,
                       reach: float, judge: Judge, goal_check_radius: float,
                       min_goal_coverage: float, min_progress: float, min_tipover_deg: float,
-                      max_residual_m: float) -> LocalGoal:
-    """Return the local goal of a cycle planned from ``start`` (see the module docstring)."""
+                      max_residual_m: float, max_misfit_m: float = np.inf,
+                      footprint: float = 0.5) -> LocalGoal:
+    """Return the local goal of a cycle planned from ``start`` (see the module docstring).
+
+    Points where the terrain model misses the observed ground by more than ``max_misfit_m``
+    within ``goal_check_radius`` (``CoverageGrid.add_misfit``) cannot be stood on either, nor
+    points with an unobserved cell within ``footprint`` (the vehicle's reach).
+    """
     start = np.asarray(start, dtype=float)[:2]
     goal = np.asarray(goal, dtype=float)[:2]
     center = coverage.center
     observed = (np.hypot(*(goal - center)) <= reach
+                and coverage.fraction(goal, footprint) >= 1.0
                 and coverage.fraction(goal, goal_check_radius) >= min_goal_coverage)
     centres = coverage.centres().reshape(-1, 2)
     left = np.hypot(centres[:, 0] - goal[0], centres[:, 1] - goal[1])
     usable = ((np.hypot(centres[:, 0] - center[0], centres[:, 1] - center[1]) <= reach)
+              & (coverage.fraction_map(footprint).reshape(-1) >= 1.0)
               & (coverage.fraction_map(goal_check_radius).reshape(-1) >= min_goal_coverage)
+              & (coverage.misfit_map(goal_check_radius).reshape(-1) <= max_misfit_m)
               & (left <= np.hypot(*(start - goal)) - min_progress))
     order = np.flatnonzero(usable)[np.argsort(left[usable], kind='stable')][:CANDIDATES - 1]
     points = np.vstack([goal[None], centres[order]])
@@ -78,10 +91,15 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
     margin = np.asarray(margin).reshape(CANDIDATES, -1)
     residual = np.asarray(residual).reshape(CANDIDATES, -1)
     stands = np.any((margin >= min_tipover_deg) & (residual <= max_residual_m), axis=1)
-    if observed and stands[0]:
+    misfit = float(coverage.misfit_at(goal[None], goal_check_radius)[0])
+    if observed and stands[0] and misfit <= max_misfit_m:
         return LocalGoal(goal, True, goal_observed=True)
     unsafe = None
-    if observed:
+    if observed and misfit > max_misfit_m:
+        unsafe = (f'the goal is unsafe to stand on: the terrain model misses the ground there '
+                  f'by {100 * misfit:.0f} cm (limit {100 * max_misfit_m:g}): too steep or '
+                  'rough')
+    elif observed:
         best = int(np.argmax(margin[0]))
         unsafe = (f'the goal is unsafe to stand on: tip-over margin {margin[0, best]:.1f} deg '
                   f'(limit {min_tipover_deg:g}), four-wheel residual '

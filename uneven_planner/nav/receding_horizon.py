@@ -53,15 +53,16 @@ from typing import Any, Callable, Mapping, Optional, Protocol, Sequence
 
 import numpy as np
 
+from uneven_planner.core.patch import footprint_reach
 from uneven_planner.core.planner import goal_aligned_problem, horizon_duration
 from uneven_planner.core.planning_problem import PlanningError, PlanningProblem
 from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import fit_ridge
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.nav.coverage import CoverageGrid
-from uneven_planner.nav.gates import check_margins, check_result, input_gate, margins_ahead
-from uneven_planner.nav.gates import Status
+from uneven_planner.nav.coverage import CoverageGrid, model_misfit
+from uneven_planner.nav.gates import check_attitude, check_margins, check_misfit
+from uneven_planner.nav.gates import check_result, input_gate, margins_ahead, Status
 from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.pose_history import footprint_points, OdomLike, PoseHistory
@@ -74,6 +75,7 @@ _LATENCY_WINDOW = 1000  # replans kept for the latency statistics
 _SAME_GOAL = 0.01  # m: a re-sent goal this close is the same goal
 _LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
 _MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
+_MISFIT_POINTS = 4000  # map points (about) the misfit is measured on: ~6 per coarse cell
 
 
 @dataclass(frozen=True)
@@ -101,7 +103,11 @@ class RecedingHorizonConfig:
         goal_tolerance: the goal is reached within this distance.
         min_tipover_deg: smallest accepted force-angle margin ahead (and at rest at a goal).
         max_residual_m: largest accepted four-wheel residual ahead (and at a goal).
-        safety_horizon_s: how far ahead in a plan the two limits are checked.
+        safety_horizon_s: how far ahead in a plan the limits are checked.
+        max_attitude_deg: largest predicted roll or pitch accepted ahead (the base's grade:
+            a head-on descent keeps a large tip-over margin on slopes no skid steer holds).
+        max_misfit_m: largest accepted distance between observed points and the terrain
+            model around a plan's path or at a goal (a steep wall the fit smooths over).
         nominal_speed: the speed a plan's horizon is sized for, m/s (0: the planner's fixed
             horizon, the paper's 19.8 s).
         nominal_accel: the ramps of that sizing, m/s^2.
@@ -139,6 +145,8 @@ class RecedingHorizonConfig:
     min_tipover_deg: float = 10.0
     max_residual_m: float = 0.08
     safety_horizon_s: float = 10.0
+    max_misfit_m: float = 0.15
+    max_attitude_deg: float = 30.0
     nominal_speed: float = 0.8
     nominal_accel: float = 0.4
     min_horizon_s: float = 2.0
@@ -159,7 +167,8 @@ class RecedingHorizonConfig:
                      'cloud_timeout_s', 'goal_tolerance', 'safety_horizon_s',
                      'max_tracking_error', 'accel_time_constant_s', 'max_residual_m',
                      'region_half_width', 'nominal_accel', 'min_horizon_s', 'stuck_time_s',
-                     'stuck_progress_m', 'recovery_distance'):
+                     'stuck_progress_m', 'recovery_distance', 'max_misfit_m',
+                     'max_attitude_deg'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name} must be positive, got {value!r}')
@@ -269,6 +278,7 @@ class RecedingHorizonPlanner:
                               keep_radius=config.map_keep_radius, reduce=config.map_reduce)
         self.history = PoseHistory()
         self._controller = TrackingController(**self._tracking)
+        self._footprint = footprint_reach(vehicle)
         self._progress = ProgressMonitor(config.stuck_time_s, config.stuck_progress_m,
                                          config.recoveries)
         self._odom: Optional[OdomLike] = None
@@ -491,27 +501,35 @@ class RecedingHorizonPlanner:
             if cfg.footprint_points:
                 self.map.add(footprint_points(odom, self.vehicle, cfg.map_cell_size),
                              self._odom_stamp)
-            coverage = CoverageGrid(self.map.points(robot, cfg.patch_radius), robot,
-                                    cfg.patch_radius, cfg.coverage_cell)
+            points = self.map.points(robot, cfg.patch_radius)
+            coverage = CoverageGrid(points, robot, cfg.patch_radius, cfg.coverage_cell)
             return None, {
+                'points': points,
                 'odom': odom, 'robot': robot, 'goal': self._goal.copy(),
                 'reference': self._pending or self._reference, 'warm': self._warm,
                 'epoch': self._epoch, 'coverage': coverage, 'map_cells': len(self.map),
                 'recovering': now < self._recovering_until}
 
+    def _misfit(self, coverage: CoverageGrid, pos: np.ndarray) -> float:
+        """Return the largest model misfit within the footprint of the positions (m)."""
+        return float(coverage.misfit_at(pos, self._footprint).max(initial=0.0))
+
     def _recheck(self, now: float, reference: Optional[Reference], terrain: FourierTerrain,
-                 base: dict) -> Optional[Status]:
+                 coverage: CoverageGrid, base: dict) -> Optional[Status]:
         """Check the followed plan from ``now`` on against the newest fit; None if it holds."""
         if reference is None or reference.result is None:
             return None
         evaluation = self.planner.evaluate(terrain, reference.result)
         horizon = math.inf if reference.final else self.config.safety_horizon_s
-        margin, residual = margins_ahead(evaluation.theta, evaluation.pose.residual,
-                                         reference.ahead(now, horizon))
+        ahead = reference.ahead(now, horizon)
+        margin, residual = margins_ahead(evaluation.theta, evaluation.pose.residual, ahead)
         base['kept_min_tipover_deg'] = margin
-        return check_margins(margin, residual, self.config.min_tipover_deg,
-                             self.config.max_residual_m, 'ahead of the followed plan on the '
-                             'newest terrain')
+        what = 'ahead of the followed plan on the newest terrain'
+        return (check_margins(margin, residual, self.config.min_tipover_deg,
+                              self.config.max_residual_m, what)
+                or check_attitude(evaluation.pose, ahead, self.config.max_attitude_deg, what)
+                or check_misfit(self._misfit(coverage, reference.pos[ahead]),
+                                self.config.max_misfit_m, what))
 
     def _judge(self, terrain: FourierTerrain) -> Callable:
         """Return the at-rest judge of ``nav.local_goal`` on a terrain."""
@@ -544,13 +562,16 @@ class RecedingHorizonPlanner:
             return self._fail(now, snap['epoch'],
                               Status('low_coverage', f'terrain fit failed: {error}'), base)
         base.update(fit_time_s=fit_time, terrain=terrain)
-        kept = self._recheck(now, reference, terrain, base)
+        sample = snap['points'][::max(1, len(snap['points']) // _MISFIT_POINTS)]
+        coverage.add_misfit(sample, model_misfit(terrain, sample))
+        kept = self._recheck(now, reference, terrain, coverage, base)
         start_time, start_pos, start_vel, start_acc, start_yaw = self._start_state(
             now, odom, reference)
         local = choose_local_goal(np.asarray(start_pos), goal, coverage, cfg.reach,
                                   self._judge(terrain), cfg.goal_check_radius,
                                   cfg.min_goal_coverage, cfg.min_progress, cfg.min_tipover_deg,
-                                  cfg.max_residual_m)
+                                  cfg.max_residual_m, cfg.max_misfit_m,
+                                  self._footprint + cfg.coverage_cell)
         with self._lock:
             self._last_local = local
         if local.point is None:
@@ -593,8 +614,11 @@ class RecedingHorizonPlanner:
         times = np.asarray(result.times, dtype=float)
         mask = np.ones(times.shape, dtype=bool) if whole else times <= cfg.safety_horizon_s
         status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
-                                                cfg.max_residual_m)
+                                                cfg.max_residual_m, cfg.max_attitude_deg)
         base.update(min_tipover_deg=margin, max_residual_m=residual)
+        if status is None:
+            status = check_misfit(self._misfit(coverage, np.asarray(result.pos)[mask]),
+                                  cfg.max_misfit_m, 'along the new plan')
         if status is not None:
             return self._keep_or_fail(now, snap['epoch'], kept, reference, status, base,
                                       latency)
@@ -658,7 +682,8 @@ class RecedingHorizonPlanner:
                 RuntimeError) as error:
             return Status('recovering', f'back-off not planned ({error}); re-planning')
         check, _, _ = check_result(result, np.ones(len(result.times), dtype=bool),
-                                   cfg.min_tipover_deg, cfg.max_residual_m)
+                                   cfg.min_tipover_deg, cfg.max_residual_m,
+                                   cfg.max_attitude_deg)
         if check is not None:
             return Status('recovering', f'back-off rejected ({check.message}); re-planning')
         plan = Reference.from_result(result, now, final=False)

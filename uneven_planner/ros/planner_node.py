@@ -133,6 +133,9 @@ RECEDING_DESCRIPTIONS = {
     'safety_horizon_s': ('how far ahead a plan is checked, s', 0.1, 600.0),
     'replan_lead_s': ('a new plan starts this long after its cycle began (~ the replan '
                       'latency), s', 0.0, 10.0),
+    'max_attitude_deg': ('largest predicted roll or pitch accepted ahead, deg', 1.0, 90.0),
+    'max_misfit_m': ('largest terrain-model misfit to the observed ground around a plan or '
+                     'a goal, m', 0.001, 10.0),
     'region_half_width': ('half width of the planning region across the travel, m',
                           0.1, 10.0),
     'nominal_speed': ('speed a plan horizon is sized for, m/s (0: the fixed horizon)',
