@@ -277,7 +277,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default='results/experiments', metavar='DIR')
     p.add_argument('--samples', type=int, default=50, help='pose: settled poses per terrain')
     p.add_argument('--pairs', type=int, default=4,
-                   help='stability/cem: pairs per terrain; closed-loop: terrains (use 6)')
+                   help='stability/cem: pairs per terrain; closed-loop: courses (10-30 m)')
     p.add_argument('--seed', type=int, default=0)
     p.set_defaults(func=_cmd_experiment)
 

@@ -3,7 +3,7 @@
 The planner models the terrain over the patch around the robot and keeps the trajectory in
 the region of ``core.planner.goal_aligned_problem``, which reaches ``reach`` metres from the
 patch centre in any direction. The goal is the local goal when it lies within that reach, on
-observed ground (every coverage cell within the vehicle's reach plus one cell holds points, and
+observed ground (every coverage cell within the vehicle's reach holds points, and
 ``min_goal_coverage`` of the disc of ``goal_check_radius`` around it: an unobserved cell next
 to observed ones may be the hidden wall of a pit), and
 the robot can stand there: at rest, for the heading it arrives with (or 30 deg either side),

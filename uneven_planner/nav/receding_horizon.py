@@ -570,8 +570,7 @@ class RecedingHorizonPlanner:
         local = choose_local_goal(np.asarray(start_pos), goal, coverage, cfg.reach,
                                   self._judge(terrain), cfg.goal_check_radius,
                                   cfg.min_goal_coverage, cfg.min_progress, cfg.min_tipover_deg,
-                                  cfg.max_residual_m, cfg.max_misfit_m,
-                                  self._footprint + cfg.coverage_cell)
+                                  cfg.max_residual_m, cfg.max_misfit_m, self._footprint)
         with self._lock:
             self._last_local = local
         if local.point is None:
