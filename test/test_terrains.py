@@ -1,15 +1,16 @@
-"""Generated terrains: determinism, smoothness, slope limits and the bundled default."""
+"""Generated terrains: determinism, smoothness, slope limits, rough features, the default."""
 
 import numpy as np
 import pytest
+from scipy import ndimage
 
 from uneven_planner.core.terrain_file import load_terrain
 from uneven_planner.sim.terrains import (
-    default_terrain_path, HAZARD_GOAL, HAZARD_START, KINDS, make_terrain, MAX_SLOPE_DEG,
-    max_slope_deg)
+    default_terrain_path, HAZARD_GOAL, HAZARD_START, make_terrain, MAX_SLOPE_DEG,
+    max_slope_deg, ROUGH_KINDS, ROUGH_MAX_SLOPE_DEG, SMOOTH_KINDS)
 
 
-@pytest.mark.parametrize('kind', KINDS)
+@pytest.mark.parametrize('kind', SMOOTH_KINDS)
 @pytest.mark.parametrize('seed', [0, 1, 7])
 def test_kinds_are_seeded_smooth_and_not_too_steep(kind, seed):
     grid = make_terrain(kind, seed)
@@ -82,3 +83,107 @@ def test_default_terrain_is_hazard_seed_zero():
     reference = make_terrain('hazard', seed=0)
     assert grid.origin == reference.origin and grid.resolution == reference.resolution
     np.testing.assert_allclose(grid.heights, reference.heights, atol=1e-6)
+
+
+@pytest.mark.parametrize('kind', ROUGH_KINDS)
+@pytest.mark.parametrize('seed', [0, 5])
+def test_rough_kinds_are_seeded_bounded_and_fit_the_largest_size(kind, seed):
+    grid = make_terrain(kind, seed)
+    np.testing.assert_array_equal(grid.heights, make_terrain(kind, seed).heights)
+    assert not np.allclose(grid.heights, make_terrain(kind, seed + 1).heights)
+    assert 10.0 < max_slope_deg(grid) <= ROUGH_MAX_SLOPE_DEG + 1e-9
+    # Relief over 20 m (the central 20 m x 20 m): up to ~1 m.
+    assert 0.3 < np.ptp(grid.heights[50:251, 50:251]) < 1.25
+    big = make_terrain(kind, seed, size=40.0, resolution=0.2)
+    assert big.extent == pytest.approx((-20.0, 20.0, -20.0, 20.0))
+    assert max_slope_deg(big) <= ROUGH_MAX_SLOPE_DEG + 1e-9
+
+
+def test_sizes_above_forty_metres_are_refused():
+    with pytest.raises(ValueError, match='at most 40'):
+        make_terrain('bumpy', 0, size=40.5)
+
+
+def _high_pass(heights, resolution, sigma):
+    return heights - ndimage.gaussian_filter(heights, sigma / resolution)
+
+
+def _correlation_length(residual, resolution):
+    """Distance at which the residual's autocorrelation (along x) drops below one half."""
+    spectrum = np.fft.rfft2(residual - residual.mean())
+    auto = np.fft.irfft2(np.abs(spectrum) ** 2, s=residual.shape)
+    return np.argmax(auto[0] / auto[0, 0] < 0.5) * resolution
+
+
+@pytest.mark.parametrize('seed', [0, 3])
+def test_bumpy_has_robot_sized_bumps(seed):
+    grid = make_terrain('bumpy', seed)
+    residual = _high_pass(grid.heights, grid.resolution, 2.0)
+    # Gaussian bumps of FWHM D correlate to one half at ~0.7 D: D in 0.8-3 m.
+    assert 0.6 < _correlation_length(residual, grid.resolution) < 2.0
+    # Smooth hills are wider.
+    hills = _high_pass(make_terrain('hills', seed).heights, grid.resolution, 2.0)
+    assert _correlation_length(hills, grid.resolution) > 1.6
+    # Crest to trough within every 3 m x 3 m window: 0.1-0.4 m (median), never above 0.6 m.
+    windows = residual[:300, :300].reshape(10, 30, 10, 30).transpose(0, 2, 1, 3)
+    spans = np.ptp(windows.reshape(100, -1), axis=1)
+    assert 0.1 < np.median(spans) < 0.4 and spans.max() < 0.6
+
+
+@pytest.mark.parametrize('seed', [0, 4])
+def test_rocks_are_boulders_of_the_specified_size(seed):
+    grid = make_terrain('rocks', seed)
+    h, res = grid.heights, grid.resolution
+    residual = h - ndimage.median_filter(h, size=int(1.6 / res))
+    peaks = (residual == ndimage.maximum_filter(residual, size=9)) & (residual > 0.05)
+    heights, across = [], []
+    for iy, ix in zip(*np.nonzero(peaks)):
+        if min(iy, ix, h.shape[0] - 1 - iy, h.shape[1] - 1 - ix) < 8:
+            continue
+        window = residual[iy - 7:iy + 8, ix - 7:ix + 8]
+        labels, _ = ndimage.label(window > residual[iy, ix] / 2)
+        area = np.sum(labels == labels[7, 7]) * res * res
+        heights.append(residual[iy, ix])
+        across.append(2.0 * np.sqrt(area / np.pi))
+    assert len(heights) > 40  # scattered, one per ~12 m^2
+    # On the 0.1 m grid a rock's top falls between cells and the ground estimate is rough.
+    assert 0.06 < min(heights) and max(heights) < 0.25
+    assert 0.3 < min(across) and max(across) < 0.9
+
+
+@pytest.mark.parametrize('seed', [0, 2, 6])
+def test_gully_is_a_channel_across_the_way(seed):
+    grid = make_terrain('gully', seed)
+    xs = np.arange(-6.0, 6.0, 0.02)
+    for y in (-4.0, 0.0, 4.0):
+        profile = grid.height_at(xs, np.full_like(xs, y))
+        low = int(np.argmin(profile))
+        assert abs(xs[low]) < 2.0
+        # Depth below the straight line between the banks 2.5 m either side.
+        left, right = np.searchsorted(xs, xs[low] - 2.5), np.searchsorted(xs, xs[low] + 2.5)
+        t = (xs[low] - xs[left]) / (xs[right] - xs[left])
+        depth = profile[left] + t * (profile[right] - profile[left]) - profile[low]
+        assert 0.25 < depth < 0.7
+        below = profile[left:right] < profile[low] + depth / 2
+        width = below.sum() * 0.02
+        assert 0.8 < width < 2.4  # 1-2 m across, crossed at up to 0.3 rad off square
+
+
+@pytest.mark.parametrize('seed', [0, 1, 8])
+def test_ledges_are_terraces_with_5_to_15_cm_steps(seed):
+    grid = make_terrain('ledges', seed)
+    gy, gx = np.gradient(grid.heights, grid.resolution)
+    flat = np.hypot(gx, gy) < 1e-6
+    assert flat.mean() > 0.4  # treads are level
+    labels, count = ndimage.label(flat)
+    sizes = ndimage.sum(flat, labels, np.arange(1, count + 1))
+    treads = [i + 1 for i in np.flatnonzero(sizes > 50)]
+    level = {i: float(np.median(grid.heights[labels == i])) for i in treads}
+    steps = []
+    for i in treads:
+        near = ndimage.binary_dilation(labels == i, iterations=9)
+        for j in treads:
+            if j > i and np.any(near & (labels == j)) and abs(level[i] - level[j]) > 1e-4:
+                steps.append(abs(level[i] - level[j]))
+    assert len(steps) >= 5
+    assert 0.049 < min(steps) and max(steps) < 0.151

@@ -61,8 +61,15 @@ def write_json(path: str, payload: dict) -> None:
 def _cmd_make_terrain(args: argparse.Namespace) -> None:
     from uneven_planner.core.terrain_file import save_terrain
     from uneven_planner.sim.terrains import make_terrain, max_slope_deg
-    grid = make_terrain(args.kind, seed=args.seed, size=args.size, resolution=args.resolution)
+    try:
+        grid = make_terrain(args.kind, seed=args.seed, size=args.size,
+                            resolution=args.resolution)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
     save_terrain(args.out, grid)
+    if args.plot:
+        from uneven_planner.experiments.terrain_figures import plot_terrain
+        plot_terrain(grid, args.plot, f'{args.kind} (seed {args.seed})')
     ny, nx = grid.heights.shape
     print(f'wrote {args.out}: {args.kind} seed {args.seed}, {nx}x{ny} cells of '
           f'{grid.resolution:g} m, max slope {max_slope_deg(grid):.1f} deg')
@@ -230,6 +237,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--size', type=float, default=30.0, help='side length in metres')
     p.add_argument('--resolution', type=float, default=0.1, help='metres per cell')
     p.add_argument('--out', required=True, metavar='FILE.npz')
+    p.add_argument('--plot', default=None, metavar='FILE.png',
+                   help='also write a picture (map, close-up, profile)')
     p.set_defaults(func=_cmd_make_terrain)
 
     p = sub.add_parser('predict-pose', help='predict z, roll, pitch for planar poses')
@@ -273,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('experiment', help="the paper's experiments: pose (Q1), stability (Q2), "
                                           'cem (Q3), and closed-loop runs; JSON and PNGs')
-    p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop'))
+    p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop', 'terrains'))
     p.add_argument('--out', default='results/experiments', metavar='DIR')
     p.add_argument('--samples', type=int, default=50, help='pose: settled poses per terrain')
     p.add_argument('--pairs', type=int, default=4,

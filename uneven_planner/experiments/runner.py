@@ -33,6 +33,9 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: int = 4,
         raise UserError(f'cannot create {out_dir}: {exc.strerror}') from None
     if name == 'pose':
         return _pose(out_dir, samples, seed)
+    if name == 'terrains':
+        from uneven_planner.experiments.terrain_figures import plot_rough_kinds
+        return 'wrote ' + ', '.join(plot_rough_kinds(out_dir, seed))
     if name == 'closed-loop':
         from uneven_planner.experiments.closed_loop import run_campaign
         outcome = run_campaign(out_dir, terrains=pairs)
