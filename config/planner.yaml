@@ -24,7 +24,8 @@ planner_node:
 
     # --- terrain patch and rolling map ---------------------------------------------------
     patch_radius: 7.0               # m, terrain fitted over this disc around the robot (paper)
-    num_frequencies: 100            # Fourier frequencies N (paper: 100)
+    num_frequencies: 50             # Fourier frequencies N (paper: 100; 50 under terrain_model
+                                    # residual's spline, chosen by held-out error)
     patch_margin: 0.6               # m, planning box inscribed in patch_radius - margin
     map_cell_size: 0.1              # m, rolling height map cells
     map_keep_radius: 12.0           # m, cells farther from the robot are forgotten
@@ -105,3 +106,4 @@ planner_node:
     rtol: 0.001                     # gd: relative cost change of the stopping rule
     xtol: 0.02                      # gd: coefficient step of the stopping rule, m
     float32_grid: true              # tabulate the fitted terrain in float32 for the pose solver
+    terrain_model: residual         # residual (Fourier + 0.1 m residual spline) | fourier (paper)

@@ -113,10 +113,15 @@ def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
                     'x64': bool(jax.config.read('jax_enable_x64'))},
         'repeats': repeats,
     }
-    fit = bench_terrain_fit(repeats=repeats)
+    fit = bench_terrain_fit(repeats=repeats, model=PlannerConfig().terrain_model)
     result['terrain_fit_ms'] = fit['terrain_fit_ms']
     result['terrain_fit_compile_s'] = fit['terrain_fit_compile_ms'] / 1e3
     result['terrain_fit_points'] = fit['terrain_fit_points']
+    result['terrain_model'] = fit['terrain_model']
+    result['num_frequencies'] = fit['num_frequencies']
+    # The paper's configuration beside it: N = 100 Fourier alone, with its grid.
+    result['terrain_fit_fourier_ms'] = bench_terrain_fit(repeats=repeats,
+                                                         model='fourier')['terrain_fit_ms']
     result.update(bench_pose(repeats))
     # The other contact models' headline figures, as pose_100_<model>_ms etc.
     for model in pose_model.MODELS:

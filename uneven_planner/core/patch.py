@@ -1,4 +1,4 @@
-"""The robot's terrain patch: the Fourier model fitted around a centre, and who may use it.
+"""The robot's terrain patch: the terrain model fitted around a centre, and who may use it.
 
 As on the robot, the model is fitted over the 7 m radius disc around a centre (the robot's
 position) and trusted inside it only; a query outside the patch is a user error, not a guess.
@@ -6,11 +6,13 @@ position) and trusted inside it only; a query outside the patch is a user error,
 
 from __future__ import annotations
 
+from typing import Optional
+
 import numpy as np
 
 from uneven_planner.core.terrain import FourierTerrain, PATCH_RADIUS
 from uneven_planner.core.terrain_file import TerrainGrid
-from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES, fit_ridge
+from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.errors import UserError
 
@@ -21,16 +23,29 @@ def footprint_reach(vehicle: Vehicle) -> float:
 
 
 def fit_patch(grid: TerrainGrid, center: tuple[float, float], radius: float = PATCH_RADIUS,
-              num_frequencies: int = DEFAULT_FREQUENCIES) -> FourierTerrain:
-    """Fit the terrain model to the grid's points in the disc of ``radius`` around ``center``."""
+              num_frequencies: Optional[int] = None,
+              model: str = DEFAULT_TERRAIN_MODEL) -> FourierTerrain:
+    """Fit the terrain model to the grid's points in the disc of ``radius`` around ``center``.
+
+    ``num_frequencies`` None: the model's N (``terrain_fit.MODEL_FREQUENCIES``).
+    """
     cx, cy = (float(c) for c in center)
     if not bool(grid.contains(cx, cy)):
         xmin, xmax, ymin, ymax = grid.extent
         raise UserError(f'patch centre ({cx:.2f}, {cy:.2f}) is off the terrain '
                         f'(x {xmin:.2f}..{xmax:.2f}, y {ymin:.2f}..{ymax:.2f})')
-    points = grid.points_in_disc((cx, cy), radius)
+    return fit_points(grid.points_in_disc((cx, cy), radius), (cx, cy), radius,
+                      num_frequencies, model)
+
+
+def fit_points(points: np.ndarray, center: tuple[float, float], radius: float = PATCH_RADIUS,
+               num_frequencies: Optional[int] = None,
+               model: str = DEFAULT_TERRAIN_MODEL) -> FourierTerrain:
+    """Fit the terrain model ``model`` to (M, 3) points; a UserError if it cannot be fitted."""
+    cx, cy = (float(c) for c in center)
     try:
-        return fit_ridge(points, (cx, cy), radius=radius, num_frequencies=num_frequencies)
+        return fit_terrain(points, (cx, cy), radius=radius, model=model,
+                           num_frequencies=num_frequencies)
     except ValueError as exc:
         raise UserError(
             f'cannot fit the terrain patch around ({cx:.2f}, {cy:.2f}): {exc}') from None

@@ -41,7 +41,7 @@ from uneven_planner.core.planner_gd import GDSettings, GradientPlanner
 from uneven_planner.core.planning_problem import PlanningError, PlanningProblem
 from uneven_planner.core.projection import Projector
 from uneven_planner.core.terrain import FourierTerrain, PATCH_RADIUS
-from uneven_planner.core.terrain_fit import DEFAULT_FREQUENCIES
+from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, empty_terrain, TERRAIN_MODELS
 from uneven_planner.core.trajectory import make_basis
 from uneven_planner.core.vehicle import Vehicle
 
@@ -83,6 +83,8 @@ class PlannerConfig:
         rtol: GD's relative cost change of the stopping rule.
         xtol: GD's coefficient step (m) of the stopping rule.
         float32_grid: tabulate a FourierTerrain in float32 (see ``Planner.prepare``).
+        terrain_model: the patch's terrain model, one of ``terrain_fit.TERRAIN_MODELS``
+            ('residual': Fourier plus a 0.1 m residual spline; 'fourier': the paper's).
     """
 
     method: str = 'gd'
@@ -110,11 +112,15 @@ class PlannerConfig:
     rtol: float = 1e-3
     xtol: float = 2e-2
     float32_grid: bool = True
+    terrain_model: str = DEFAULT_TERRAIN_MODEL
 
     def __post_init__(self) -> None:
         """Validate the method here; the parts validate their own options when built."""
         if self.method not in METHODS:
             raise ValueError(f'unknown planner method {self.method!r}; choose gd or cem')
+        if self.terrain_model not in TERRAIN_MODELS:
+            raise ValueError(f'unknown terrain model {self.terrain_model!r}; choose one of '
+                             f'{", ".join(TERRAIN_MODELS)}')
         object.__setattr__(self, 'detours', tuple(float(d) for d in self.detours))
         self.cost_config()
         self.gd_settings()
@@ -266,17 +272,14 @@ class Planner:
             return _float32_grid(terrain)
         return pose_model.terrain_grid(terrain)
 
-    def warmup(self, num_frequencies: int = DEFAULT_FREQUENCIES) -> float:
+    def warmup(self, num_frequencies: Optional[int] = None) -> float:
         """Compile for the fixed shapes with a flat terrain; returns (and keeps) the seconds.
 
-        ``num_frequencies`` is N of the terrains to come (the grid build compiles per N).
+        ``num_frequencies`` is N of the terrains to come (the grid build compiles per N;
+        None: the terrain model's, ``terrain_fit.MODEL_FREQUENCIES``).
         """
         started = time.perf_counter()
-        zeros = jnp.zeros(num_frequencies)
-        flat = FourierTerrain(
-            cos_freqs=jnp.zeros((num_frequencies, 2)), a=zeros,
-            sin_freqs=jnp.zeros((num_frequencies, 2)), b=zeros, center=jnp.zeros(2),
-            radius=jnp.asarray(7.0))
+        flat = empty_terrain(num_frequencies, self.config.terrain_model)
         problem = PlanningProblem((-1.0, 0.0), (0.0, 0.0), (0.0, 0.0), (1.0, 0.0),
                                   (-3.0, -3.0), (3.0, 3.0))
         self.plan(flat, problem)
@@ -328,14 +331,9 @@ class Planner:
             history=solution.history, problem=problem, frame=frame)
 
 
-@jax.jit
 def _float32_grid(terrain: FourierTerrain) -> pose_model.TerrainGrid:
     """``pose.terrain_grid`` built in float32, returned in float64."""
-    grid = pose_model.terrain_grid(jax.tree.map(lambda a: a.astype(jnp.float32), terrain))
-    return pose_model.TerrainGrid(
-        table=grid.table.astype(jnp.float64),
-        origin=terrain.center.astype(jnp.float64) - pose_model.GRID_HALF_SIZE,
-        resolution=jnp.asarray(pose_model.GRID_RESOLUTION, jnp.float64))
+    return pose_model.terrain_grid(terrain, table_dtype=jnp.float32)
 
 
 def transform_xi(xi: np.ndarray, from_frame: Frame, to_frame: Frame) -> np.ndarray:

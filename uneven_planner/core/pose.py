@@ -113,35 +113,85 @@ class TerrainGrid:
 Terrain = Union[FourierTerrain, TerrainGrid]
 
 
-@functools.partial(jax.jit, static_argnames=('resolution', 'half_size'))
+@functools.partial(jax.jit, static_argnames=('resolution', 'half_size', 'table_dtype'))
 def terrain_grid(terrain: FourierTerrain, resolution: float = GRID_RESOLUTION,
-                 half_size: float = GRID_HALF_SIZE) -> TerrainGrid:
-    """Tabulate the Fourier model around its centre, exactly, with separable matrix products.
+                 half_size: float = GRID_HALF_SIZE, table_dtype: Any = None) -> TerrainGrid:
+    """Tabulate the terrain model around its centre, exactly, with separable matrix products.
 
     cos(w1 u + w2 v) = cos(w1 u) cos(w2 v) - sin(w1 u) sin(w2 v), so the heights, slopes and
     twist on an n x n grid are four (n, 4N) x (4N, n) products. The Hermite interpolation error
     is about h^4 max|f''''| / 384: < 1e-6 m at h = 5 cm for wavelengths above ~0.6 m.
+
+    A terrain with a residual spline is tabulated on the spline's knot lattice less its border
+    knots (``resolution`` and ``half_size`` are then the lattice's): a bicubic Hermite cell with
+    the exact values, slopes and twists at its corners reproduces the spline's bicubic piece on
+    that cell, so the grid is exact for the residual; the Fourier part's Hermite error at
+    h = 0.1 m is below ~1e-5 m for N <= 100 on the 7 m patch. The residual's four fields are
+    3-tap stencils of the control values.
+
+    ``table_dtype`` (e.g. float32, 2-4x faster) is the dtype the table is built in; it is
+    returned in the terrain's dtype, with its origin computed in that dtype.
     """
-    n = int(round(2.0 * half_size / resolution)) + 1
     dtype = terrain.a.dtype
-    h = jnp.asarray(resolution, dtype)
-    offsets = jnp.arange(n, dtype=dtype) * h - half_size
+    build = dtype if table_dtype is None else jnp.dtype(table_dtype)
+    residual = terrain.residual
+    if residual is None:
+        n = int(round(2.0 * half_size / resolution)) + 1
+        h = jnp.asarray(resolution, dtype)
+        offsets_x = offsets_y = jnp.arange(n, dtype=dtype) * h - half_size
+        origin = terrain.center - half_size
+    else:
+        nx, ny = residual.coef.shape
+        h = residual.spacing.astype(dtype)
+        origin = residual.origin + h
+        offsets_x = origin[0] - terrain.center[0] + h * jnp.arange(nx - 2, dtype=dtype)
+        offsets_y = origin[1] - terrain.center[1] + h * jnp.arange(ny - 2, dtype=dtype)
+    cast = jax.tree.map(lambda a: a.astype(build), terrain)
+    table = _fourier_table(cast, offsets_x.astype(build), offsets_y.astype(build),
+                           h.astype(build))
+    if residual is not None:
+        table = table + _residual_table(cast.residual.coef)
+    return TerrainGrid(table=table.astype(dtype), origin=origin, resolution=h)
+
+
+def _fourier_table(terrain: FourierTerrain, offsets_x: jax.Array, offsets_y: jax.Array,
+                   h: jax.Array) -> jax.Array:
+    """(nx, ny, 4) Hermite table (f, h f_x, h f_y, h^2 f_xy) of the series at the offsets."""
     (w1, w2), (w3, w4) = terrain.cos_freqs.T, terrain.sin_freqs.T
     a, b = terrain.a, terrain.b
-    c1, s1 = jnp.cos(offsets[:, None] * w1), jnp.sin(offsets[:, None] * w1)
-    c2, s2 = jnp.cos(offsets[:, None] * w2), jnp.sin(offsets[:, None] * w2)
-    c3, s3 = jnp.cos(offsets[:, None] * w3), jnp.sin(offsets[:, None] * w3)
-    c4, s4 = jnp.cos(offsets[:, None] * w4), jnp.sin(offsets[:, None] * w4)
-    right = jnp.concatenate([c2, s2, c4, s4], axis=1)  # (n, 4N), along y
+    c1, s1 = jnp.cos(offsets_x[:, None] * w1), jnp.sin(offsets_x[:, None] * w1)
+    c2, s2 = jnp.cos(offsets_y[:, None] * w2), jnp.sin(offsets_y[:, None] * w2)
+    c3, s3 = jnp.cos(offsets_x[:, None] * w3), jnp.sin(offsets_x[:, None] * w3)
+    c4, s4 = jnp.cos(offsets_y[:, None] * w4), jnp.sin(offsets_y[:, None] * w4)
+    right = jnp.concatenate([c2, s2, c4, s4], axis=1)  # (ny, 4N), along y
     left = jnp.stack([
         jnp.concatenate([c1 * a, -s1 * a, s3 * b, c3 * b], axis=1),
         h * jnp.concatenate([-s1 * a * w1, -c1 * a * w1, c3 * b * w3, -s3 * b * w3], axis=1),
         h * jnp.concatenate([-s1 * a * w2, -c1 * a * w2, c3 * b * w4, -s3 * b * w4], axis=1),
         h * h * jnp.concatenate([-c1 * a * w1 * w2, s1 * a * w1 * w2,
                                  -s3 * b * w3 * w4, -c3 * b * w3 * w4], axis=1),
-    ])  # (4, n, 4N), along x
-    table = jnp.einsum('kin,jn->ijk', left, right)
-    return TerrainGrid(table=table, origin=terrain.center - half_size, resolution=h)
+    ])  # (4, nx, 4N), along x
+    return jnp.einsum('kin,jn->ijk', left, right)
+
+
+def _residual_table(coef: jax.Array) -> jax.Array:
+    """(nx - 2, ny - 2, 4) Hermite table of a cubic B-spline at its inner knots.
+
+    At a knot the spline is (c[-1] + 4 c[0] + c[1]) / 6 along each axis and its slope in knot
+    units (h f_x) is (c[1] - c[-1]) / 2.
+    """
+    def value(c, axis):
+        lo, mid, hi = (jax.lax.slice_in_dim(c, k, c.shape[axis] - 2 + k, axis=axis)
+                       for k in range(3))
+        return (lo + 4.0 * mid + hi) / 6.0
+
+    def slope(c, axis):
+        lo = jax.lax.slice_in_dim(c, 0, c.shape[axis] - 2, axis=axis)
+        hi = jax.lax.slice_in_dim(c, 2, c.shape[axis], axis=axis)
+        return (hi - lo) / 2.0
+
+    vx, dx = value(coef, 0), slope(coef, 0)
+    return jnp.stack([value(vx, 1), value(dx, 1), slope(vx, 1), slope(dx, 1)], axis=-1)
 
 
 def _partials(order):

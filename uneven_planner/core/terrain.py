@@ -1,18 +1,39 @@
-"""Fourier terrain model f(x, y) of the paper, and its height / gradient evaluation.
+"""The terrain model of the patch: the paper's Fourier series, optionally plus a residual spline.
 
-f(x, y) = sum_n a_n cos(w1n u + w2n v) + b_n sin(w3n u + w4n v), with (u, v) = (x, y) - center:
-the model lives in a local frame centred on the robot (the 7 m patch), which keeps the phases
-small and the fit well conditioned. Evaluation takes world coordinates.
+f(x, y) = sum_n a_n cos(w1n u + w2n v) + b_n sin(w3n u + w4n v) + r(x, y), with (u, v) =
+(x, y) - center: the Fourier part lives in a local frame centred on the robot (the 7 m patch),
+which keeps the phases small and the fit well conditioned. r is an optional residual
+correction, a uniform bicubic B-spline on a square knot lattice (``Residual``, C2): the paper's
+N = 100 series cannot resolve features of the robot's own size (1-3 m bumps, rocks, steps),
+the spline at 0.1 m knots can. Without it (``residual=None``) the model is the paper's.
+Evaluation takes world coordinates.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Optional
 
 import jax
 import jax.numpy as jnp
 
 PATCH_RADIUS = 7.0  # metres, the paper's receding-horizon patch
+
+
+@jax.tree_util.register_dataclass
+@dataclass(frozen=True)
+class Residual:
+    """Uniform bicubic B-spline r(x, y) = sum_ij coef[i, j] B(x / s - i) B(y / s - j).
+
+    Attributes:
+        coef: (nx, ny) control values, metres; knot [i, j] at world origin + s (i, j).
+        origin: (2,) world x, y of knot [0, 0].
+        spacing: knot spacing s, metres.
+    """
+
+    coef: jax.Array
+    origin: jax.Array
+    spacing: jax.Array
 
 
 @jax.tree_util.register_dataclass
@@ -27,6 +48,7 @@ class FourierTerrain:
         b: (N,) sine weights, metres.
         center: (2,) world x, y of the local frame's origin (the patch centre).
         radius: patch radius in metres (the model is trusted inside it only).
+        residual: the residual spline added to the series, or None (the paper's model).
     """
 
     cos_freqs: jax.Array
@@ -35,6 +57,7 @@ class FourierTerrain:
     b: jax.Array
     center: jax.Array
     radius: jax.Array
+    residual: Optional[Residual] = None
 
     @property
     def num_frequencies(self) -> int:
@@ -66,4 +89,49 @@ def height_and_gradient(terrain: FourierTerrain, x: jax.Array,
     db = cs * terrain.b
     dzdx = da @ terrain.cos_freqs[:, 0] + db @ terrain.sin_freqs[:, 0]
     dzdy = da @ terrain.cos_freqs[:, 1] + db @ terrain.sin_freqs[:, 1]
+    if terrain.residual is not None:
+        r, rx, ry = residual_and_gradient(terrain.residual, x, y)
+        z, dzdx, dzdy = z + r, dzdx + rx, dzdy + ry
     return z, dzdx, dzdy
+
+
+def _bspline_weights(t: jax.Array) -> tuple[list, list]:
+    """Cubic B-spline weights of knots floor - 1 .. floor + 2 at fraction t, and d/dt."""
+    s = 1.0 - t
+    values = [s ** 3 / 6.0, (3.0 * t ** 3 - 6.0 * t ** 2 + 4.0) / 6.0,
+              (-3.0 * t ** 3 + 3.0 * t ** 2 + 3.0 * t + 1.0) / 6.0, t ** 3 / 6.0]
+    slopes = [-s ** 2 / 2.0, (3.0 * t ** 2 - 4.0 * t) / 2.0,
+              (-3.0 * t ** 2 + 2.0 * t + 1.0) / 2.0, t ** 2 / 2.0]
+    return values, slopes
+
+
+def residual_and_gradient(residual: Residual, x: jax.Array,
+                          y: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The residual spline and its gradient at world (x, y).
+
+    Points outside the lattice read the border cells' polynomials (the model is trusted
+    inside the patch only, which the lattice covers).
+    """
+    x, y = jnp.broadcast_arrays(jnp.asarray(x), jnp.asarray(y))
+    nx, ny = residual.coef.shape
+    gx = (x - residual.origin[0]) / residual.spacing
+    gy = (y - residual.origin[1]) / residual.spacing
+    ix = jnp.clip(jnp.floor(gx), 1, nx - 3)
+    iy = jnp.clip(jnp.floor(gy), 1, ny - 3)
+    wx, dwx = _bspline_weights(gx - ix)
+    wy, dwy = _bspline_weights(gy - iy)
+    ix, iy = ix.astype(jnp.int32) - 1, iy.astype(jnp.int32) - 1
+    z = jnp.zeros_like(gx)
+    zx = jnp.zeros_like(gx)
+    zy = jnp.zeros_like(gx)
+    for a in range(4):
+        row_v = jnp.zeros_like(gx)
+        row_d = jnp.zeros_like(gx)
+        for b in range(4):
+            c = residual.coef[ix + a, iy + b]
+            row_v = row_v + wy[b] * c
+            row_d = row_d + dwy[b] * c
+        z = z + wx[a] * row_v
+        zx = zx + dwx[a] * row_v
+        zy = zy + wx[a] * row_d
+    return z, zx / residual.spacing, zy / residual.spacing

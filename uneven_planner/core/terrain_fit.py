@@ -21,6 +21,7 @@ drivers mark missing returns that way); points outside the disc are ignored.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from functools import lru_cache, partial
 import time
 from typing import Optional
@@ -30,13 +31,25 @@ import jax.numpy as jnp
 import jax.scipy.linalg as jsl
 import numpy as np
 import optax
+from scipy import ndimage
 
-from uneven_planner.core.terrain import FourierTerrain, height, PATCH_RADIUS
+from uneven_planner.core import pose as pose_model
+from uneven_planner.core.terrain import FourierTerrain, height, PATCH_RADIUS, Residual
 
 DEFAULT_FREQUENCIES = 100
 DEFAULT_RIDGE = 1e-8
 DEFAULT_BIN_SIZE = 0.15
 DEFAULT_MAX_POINTS = 8192
+TERRAIN_MODELS = ('residual', 'fourier')
+DEFAULT_TERRAIN_MODEL = 'residual'
+# N of each model's series: the paper's 100, and 50 under the residual spline, where N = 25 to
+# 200 gave the same held-out error (5.1-5.4 mm RMSE over patches fitted to LiDAR scans of the
+# rough kinds, 8.5 mm for the paper's model) and N = 50 halves the ridge solve's cost.
+MODEL_FREQUENCIES = {'residual': 50, 'fourier': DEFAULT_FREQUENCIES}
+DEFAULT_KNOT_SPACING = 0.1  # metres, the residual spline's knots
+DEFAULT_FILL_SIGMA = 0.3  # metres, Gaussian of the residual's hole filling
+# Filled knots fade to zero below this Gaussian weight of observed knots around them.
+FILL_WEIGHT = 0.05
 # Longest period of the lattice, in patch diameters: >1 so that the disc's data need not be
 # periodic across the lattice's period (no wrap-around constraint between opposite edges).
 PERIOD_FACTOR = 1.25
@@ -355,22 +368,160 @@ def synthetic_cloud(num_points: int, center=(0.0, 0.0), radius: float = PATCH_RA
 
 
 def bench_terrain_fit(num_points: int = 20000, repeats: int = 20,
-                      num_frequencies: int = DEFAULT_FREQUENCIES) -> dict:
-    """Time :func:`fit_ridge` end to end on a LiDAR-like cloud (binning included).
+                      num_frequencies: Optional[int] = None,
+                      model: str = DEFAULT_TERRAIN_MODEL) -> dict:
+    """Time the planner's terrain pipeline end to end on a LiDAR-like cloud of 20k points.
+
+    One call is :func:`fit_terrain` (binning included) plus the grid the planner builds from it
+    (``pose.terrain_grid`` in float32, as ``Planner.prepare``).
 
     Returns:
         dict with ``terrain_fit_ms`` (median after compilation), ``terrain_fit_compile_ms``
-        (the first call) and ``terrain_fit_points``.
+        (the first call), ``terrain_fit_points``, ``terrain_model`` and ``num_frequencies``.
     """
     cloud = synthetic_cloud(num_points)
     center = (0.0, 0.0)
+    if num_frequencies is None:
+        num_frequencies = MODEL_FREQUENCIES[model]
 
     def once() -> float:
         start = time.perf_counter()
-        jax.block_until_ready(fit_ridge(cloud, center, num_frequencies=num_frequencies).a)
+        fitted = fit_terrain(cloud, center, model=model, num_frequencies=num_frequencies)
+        jax.block_until_ready(pose_model.terrain_grid(fitted, table_dtype=jnp.float32).table)
         return 1e3 * (time.perf_counter() - start)
 
     compile_ms = once()
     times = [once() for _ in range(repeats)]
     return {'terrain_fit_ms': float(np.median(times)), 'terrain_fit_compile_ms': compile_ms,
-            'terrain_fit_points': num_points}
+            'terrain_fit_points': num_points, 'terrain_model': model,
+            'num_frequencies': num_frequencies}
+
+
+def fit_terrain(points, center, radius: float = PATCH_RADIUS,
+                model: str = DEFAULT_TERRAIN_MODEL,
+                num_frequencies: Optional[int] = None) -> FourierTerrain:
+    """Fit the terrain model ``model`` (``TERRAIN_MODELS``) with its default settings.
+
+    ``'fourier'``: :func:`fit_ridge`, the paper's model. ``'residual'``: :func:`fit_residual`,
+    the same series plus a residual spline at 0.1 m knots. ``num_frequencies`` None: the
+    model's N (``MODEL_FREQUENCIES``).
+
+    Raises:
+        ValueError: for an unknown model, or as the fitter does.
+    """
+    if model not in TERRAIN_MODELS:
+        raise ValueError(f'unknown terrain model {model!r}; choose one of '
+                         f'{", ".join(TERRAIN_MODELS)}')
+    if num_frequencies is None:
+        num_frequencies = MODEL_FREQUENCIES[model]
+    if model == 'fourier':
+        return fit_ridge(points, center, radius=radius, num_frequencies=num_frequencies)
+    if model == 'residual':
+        return fit_residual(points, center, radius=radius, num_frequencies=num_frequencies)
+
+
+def fit_residual(points, center, radius: float = PATCH_RADIUS,
+                 num_frequencies: int = MODEL_FREQUENCIES['residual'],
+                 spacing: float = DEFAULT_KNOT_SPACING, ridge: float = DEFAULT_RIDGE,
+                 bin_size: float = DEFAULT_BIN_SIZE,
+                 fill_sigma: float = DEFAULT_FILL_SIGMA) -> FourierTerrain:
+    """The Fourier fit of :func:`fit_ridge` plus a residual cubic B-spline at ``spacing`` knots.
+
+    1. The series is fitted as by :func:`fit_ridge` (its 0.15 m bins, N frequencies).
+    2. The points are binned on the knot lattice (bins centred on the knots; the lattice's phase
+       is the first point's position modulo ``spacing``, so gridded input such as a DEM or the
+       rolling map lands on the knots), and each bin's mean height less the series at the bin's
+       centroid is the residual at its knot (exact for gridded input; for scattered points the
+       residual's own slope times the centroid's offset is the error).
+    3. Knots without a point get the Gaussian-weighted (``fill_sigma``) mean of the residuals
+       around them, faded to zero (the series alone) where no point is within ~2 sigma: holes
+       behind crests and beyond the scans fall back to the smooth series without a step.
+    4. The knot residuals are prefiltered with the cubic quasi-interpolant (-1, 8, -1) / 6
+       along each axis, so the spline reproduces cubic residuals exactly instead of smoothing
+       them; the spline then follows features down to ~2 spacings (0.2 m).
+
+    The lattice covers the square of half side ``pose.GRID_HALF_SIZE`` around the centre (the
+    patch and the wheels' reach). Arguments as :func:`fit_ridge`.
+
+    Raises:
+        ValueError: as :func:`fit_ridge`, or for a non-positive spacing.
+    """
+    if not np.isfinite(spacing) or spacing <= 0.0:
+        raise ValueError(f'spacing must be a positive number, got {spacing!r}')
+    base = fit_ridge(points, center, radius=radius, num_frequencies=num_frequencies,
+                     ridge=ridge, bin_size=bin_size)
+    local, c = _validated(points, center, radius)
+    residual = _zero_residual(c, np.mod(local[0, :2] + c, spacing), spacing)
+    size = residual.coef.shape[0]
+    origin = np.asarray(residual.origin)
+    table = np.asarray(pose_model.terrain_grid(replace(base, residual=residual),
+                                               table_dtype=jnp.float32).table)
+    # Bins centred on the inner knots (those the table covers).
+    knots = (local[:, :2] + c - origin) / spacing
+    ij = np.clip(np.rint(knots).astype(np.int64), 1, size - 2)
+    key = ij[:, 0] * size + ij[:, 1]
+    counts = np.bincount(key, minlength=size * size)
+    occupied = np.flatnonzero(counts)
+    n = counts[occupied]
+    dx, dy, mean_z = (np.bincount(key, w, minlength=counts.size)[occupied] / n
+                      for w in (knots[:, 0] - ij[:, 0], knots[:, 1] - ij[:, 1], local[:, 2]))
+    # The series at the bin's centroid, from its value and slope at the knot (the table's
+    # fields are f, h f_x, h f_y; the offsets are in knots): second-order error ~1e-4 m.
+    node = table[occupied // size - 1, occupied % size - 1]
+    series = node[:, 0] + dx * node[:, 1] + dy * node[:, 2]
+    coef = _residual_coefficients(occupied, mean_z - series, size, fill_sigma / spacing)
+    return replace(base, residual=replace(residual, coef=jnp.asarray(coef)))
+
+
+def _zero_residual(center: np.ndarray, phase: np.ndarray, spacing: float) -> Residual:
+    """A zero residual spline on the lattice of the given phase, covering the patch square.
+
+    Its inner knots cover the square of half side ``pose.GRID_HALF_SIZE`` around ``center``.
+    The knot count does not depend on the phase, so every fit has the same shapes.
+    """
+    half = pose_model.GRID_HALF_SIZE
+    inner = int(round(2.0 * half / spacing)) + 2
+    origin = np.floor((center - half - phase) / spacing) * spacing + phase - spacing
+    return Residual(coef=jnp.zeros((inner + 2, inner + 2)), origin=jnp.asarray(origin),
+                    spacing=jnp.asarray(float(spacing)))
+
+
+def empty_terrain(num_frequencies: Optional[int] = None,
+                  model: str = DEFAULT_TERRAIN_MODEL) -> FourierTerrain:
+    """A flat terrain at the origin with the structure and shapes of ``model``'s fits.
+
+    For compiling ahead of the first fit (``Planner.warmup``): jitted functions compile once
+    per structure and shape.
+    """
+    if model not in TERRAIN_MODELS:
+        raise ValueError(f'unknown terrain model {model!r}; choose one of '
+                         f'{", ".join(TERRAIN_MODELS)}')
+    num_frequencies = num_frequencies or MODEL_FREQUENCIES[model]
+    zeros = jnp.zeros(num_frequencies)
+    flat = FourierTerrain(cos_freqs=jnp.zeros((num_frequencies, 2)), a=zeros,
+                          sin_freqs=jnp.zeros((num_frequencies, 2)), b=zeros,
+                          center=jnp.zeros(2), radius=jnp.asarray(PATCH_RADIUS))
+    if model == 'fourier':
+        return flat
+    return replace(flat, residual=_zero_residual(np.zeros(2), np.zeros(2),
+                                                 DEFAULT_KNOT_SPACING))
+
+
+def _residual_coefficients(occupied: np.ndarray, values: np.ndarray, size: int,
+                           sigma_knots: float) -> np.ndarray:
+    """B-spline control values (size, size) from residuals at the occupied knots (flat index)."""
+    known = np.zeros(size * size, dtype=bool)
+    known[occupied] = True
+    known = known.reshape(size, size)
+    sampled = np.zeros(size * size)
+    sampled[occupied] = values
+    sampled = sampled.reshape(size, size)
+    weight = ndimage.gaussian_filter(known.astype(float), sigma_knots, mode='constant')
+    total = ndimage.gaussian_filter(sampled, sigma_knots, mode='constant')
+    # The mean of the residuals around a hole, faded out where its weight falls below that of
+    # a point's own half-neighbourhood.
+    fade = np.clip(weight / FILL_WEIGHT, 0.0, 1.0)
+    filled = np.where(known, sampled, fade * total / np.maximum(weight, 1e-12))
+    padded = np.pad(filled, 1, mode='edge')
+    rows = (8.0 * padded[1:-1] - padded[:-2] - padded[2:]) / 6.0
+    return (8.0 * rows[:, 1:-1] - rows[:, :-2] - rows[:, 2:]) / 6.0

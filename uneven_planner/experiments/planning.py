@@ -49,7 +49,7 @@ def plan_query(planner: Planner, grid: TerrainGrid,
                query: Query) -> tuple[PlanResult, FourierTerrain]:
     """Fit the patch around the query's centre and plan it."""
     problem = make_problem(grid, query, planner.vehicle)
-    terrain = fit_patch(grid, query.center)
+    terrain = fit_patch(grid, query.center, model=planner.config.terrain_model)
     return planner.plan(terrain, problem), terrain
 
 

@@ -61,7 +61,7 @@ from scipy import ndimage
 from uneven_planner.core.planning_problem import patch_bounds, PlanningError, PlanningProblem
 from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain, height_and_gradient
-from uneven_planner.core.terrain_fit import fit_ridge
+from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.odometry import OdomState
@@ -110,7 +110,8 @@ class RecedingHorizonConfig:
 
     Attributes:
         patch_radius: radius of the terrain patch fitted around the robot (paper: 7 m).
-        num_frequencies: N of the Fourier model (paper: 100).
+        num_frequencies: N of the Fourier model (paper: 100; 50 under the residual spline of
+            the default terrain model, as ``terrain_fit.MODEL_FREQUENCIES``).
         patch_margin: clearance of the planning box from the patch edge, at least the
             vehicle's footprint reach, so every wheel stays on modelled terrain.
         map_cell_size: rolling map cell edge.
@@ -141,7 +142,7 @@ class RecedingHorizonConfig:
     """
 
     patch_radius: float = 7.0
-    num_frequencies: int = 100
+    num_frequencies: int = 50
     patch_margin: float = 0.6
     map_cell_size: float = 0.1
     map_keep_radius: float = 12.0
@@ -587,8 +588,11 @@ class RecedingHorizonPlanner:
             points = self.map.points(center, cfg.patch_radius)
             self._clouds_since_fit = 0
         started = self._clock()
-        terrain = fit_ridge(points, tuple(center), radius=cfg.patch_radius,
-                            num_frequencies=cfg.num_frequencies)
+        # The planner facade's terrain model (a stand-in planner without one: the default).
+        model = getattr(getattr(self.planner, 'config', None), 'terrain_model',
+                        DEFAULT_TERRAIN_MODEL)
+        terrain = fit_terrain(points, tuple(center), radius=cfg.patch_radius, model=model,
+                              num_frequencies=cfg.num_frequencies)
         elapsed = self._clock() - started
         with self._lock:
             self._terrain, self._fit_center = terrain, center.copy()

@@ -228,6 +228,7 @@ PLANNER_DESCRIPTIONS = {
     'rtol': ('gd: relative cost change of the stopping rule', 1e-12, 1.0),
     'xtol': ('gd: coefficient step of the stopping rule, m', 1e-9, 10.0),
     'float32_grid': 'tabulate the fitted terrain in float32 for the pose solver',
+    'terrain_model': 'terrain model of the patch: residual (Fourier + 0.1 m spline) | fourier',
 }
 PLANNER_PARAMETERS = _dataclass_specs('', PlannerConfig, PLANNER_DESCRIPTIONS)
 RECEDING_PARAMETERS = _dataclass_specs('', RecedingHorizonConfig, RECEDING_DESCRIPTIONS)
