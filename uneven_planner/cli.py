@@ -93,17 +93,21 @@ def _models(chosen: list[str] | None) -> tuple[str, ...]:
 
 def _cmd_validate_pose(args: argparse.Namespace) -> None:
     from uneven_planner.core.terrain_file import load_terrain
+    from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL
     from uneven_planner.experiments.pose_validation import plot_errors, validate_pose
     grid = load_terrain(args.terrain)
+    terrain_models = tuple(dict.fromkeys(args.terrain_model or [DEFAULT_TERRAIN_MODEL]))
+    sources = tuple(dict.fromkeys(args.fit_from or ['grid']))
     result = validate_pose(grid, samples=args.samples, seed=args.seed,
-                           models=_models(args.model))
+                           models=_models(args.model), terrain_models=terrain_models,
+                           sources=sources)
     result['terrain'] = args.terrain
     write_json(args.out, result)
     if args.plot:
         plot_errors({args.terrain: result}, args.plot)
     print(f'wrote {args.out}: {args.samples} samples on {args.terrain}')
     for model, summary in result['models'].items():
-        print('  ' + model.ljust(8) + '  '.join(
+        print('  ' + model.ljust(24) + '  '.join(
             f'{key} median {s["median"]:.3f} p95 {s["p95"]:.3f} max {s["max"]:.3f}'
             for key, s in summary.items()))
 
@@ -223,6 +227,7 @@ def _cmd_demo(args: argparse.Namespace) -> None:
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command (also used to document the CLI)."""
     from uneven_planner.core.pose import DEFAULT_MODEL, MODELS
+    from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, TERRAIN_MODELS
     from uneven_planner.sim.terrains import KINDS
     parser = _Parser(prog='uneven-planner',
                      description='Stable trajectories on uneven terrain for a Husky: pose '
@@ -256,6 +261,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--model', action='append', choices=MODELS + ('all',), default=None,
                    help='model(s) to compare (repeatable, or all; default: %s)' % DEFAULT_MODEL)
+    p.add_argument('--terrain-model', action='append', choices=TERRAIN_MODELS, default=None,
+                   help='terrain model(s) fitted (repeatable; default: %s, the planner; '
+                        'fourier: the paper, N = 100)' % DEFAULT_TERRAIN_MODEL)
+    p.add_argument('--fit-from', action='append', choices=('grid', 'scans'), default=None,
+                   help='fit the patch to the terrain grid (default) or to the LiDAR scans the '
+                        'robot takes driving up to each pose (repeatable)')
     p.add_argument('--out', required=True, metavar='RESULT.json')
     p.add_argument('--plot', default=None, metavar='RESULT.png', help='error box plots')
     p.set_defaults(func=_cmd_validate_pose)
@@ -281,12 +292,17 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_bench)
 
     p = sub.add_parser('experiment', help="the paper's experiments: pose (Q1), stability (Q2), "
-                                          'cem (Q3), and closed-loop runs; JSON and PNGs')
-    p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop', 'terrains'))
+                                          'cem (Q3), closed-loop runs; pose-rough and '
+                                          'plan-fidelity on the rough kinds; terrains '
+                                          '(pictures); JSON and PNGs')
+    p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop', 'terrains',
+                                    'pose-rough', 'plan-fidelity'))
     p.add_argument('--out', default='results/experiments', metavar='DIR')
-    p.add_argument('--samples', type=int, default=50, help='pose: settled poses per terrain')
+    p.add_argument('--samples', type=int, default=50,
+                   help='pose, pose-rough: settled poses per terrain')
     p.add_argument('--pairs', type=int, default=4,
-                   help='stability/cem: pairs per terrain; closed-loop: terrains (use 6)')
+                   help='stability/cem/plan-fidelity: pairs per terrain; closed-loop: '
+                        'terrains (use 6)')
     p.add_argument('--seed', type=int, default=0)
     p.set_defaults(func=_cmd_experiment)
 

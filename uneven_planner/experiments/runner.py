@@ -33,6 +33,14 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: int = 4,
         raise UserError(f'cannot create {out_dir}: {exc.strerror}') from None
     if name == 'pose':
         return _pose(out_dir, samples, seed)
+    if name in ('pose-rough', 'plan-fidelity'):
+        from uneven_planner.experiments import rough_ground
+        if name == 'pose-rough':
+            payload, table = rough_ground.rough_pose(out_dir, samples, seed)
+        else:
+            payload, table = rough_ground.plan_fidelity(out_dir, pairs, seed)
+        _save(out_dir, f'{name.replace("-", "_")}.json', payload)
+        return table
     if name == 'terrains':
         from uneven_planner.experiments.terrain_figures import plot_rough_kinds
         return 'wrote ' + ', '.join(plot_rough_kinds(out_dir, seed))
