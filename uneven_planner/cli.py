@@ -264,9 +264,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--terrain-model', action='append', choices=TERRAIN_MODELS, default=None,
                    help='terrain model(s) fitted (repeatable; default: %s, the planner; '
                         'fourier: the paper, N = 100)' % DEFAULT_TERRAIN_MODEL)
-    p.add_argument('--fit-from', action='append', choices=('grid', 'scans'), default=None,
-                   help='fit the patch to the terrain grid (default) or to the LiDAR scans the '
-                        'robot takes driving up to each pose (repeatable)')
+    p.add_argument('--fit-from', action='append', choices=('grid', 'scans', 'scan-cells'),
+                   default=None,
+                   help='fit the patch to the terrain grid (default), to the LiDAR scans the '
+                        'robot takes driving up to each pose, or (a diagnostic) to the exact '
+                        'heights of the map cells those scans observed (repeatable)')
     p.add_argument('--out', required=True, metavar='RESULT.json')
     p.add_argument('--plot', default=None, metavar='RESULT.png', help='error box plots')
     p.set_defaults(func=_cmd_validate_pose)

@@ -17,6 +17,9 @@ model), labelled ``source:terrain/contact``:
   together with the ground under the robot at each scan pose, as the planner adds it. The patch
   is centred on the last scan pose, the robot's position. So occlusion behind crests, the gaps
   between rings and the sensor's height all count, as on the robot.
+- source ``scan-cells`` (a diagnostic): the map cells the scans observed, each with the terrain
+  file's exact height at its centre instead of the mean of its LiDAR hits. Against ``scans`` it
+  separates what the coverage (rings, occlusion) costs from what the map's 0.1 m cells cost.
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ from uneven_planner.nav.stats import percentiles
 from uneven_planner.sim.world import HuskyWorld
 
 ERROR_KEYS = ('z_cm', 'roll_deg', 'pitch_deg')
-SOURCES = ('grid', 'scans')
+SOURCES = ('grid', 'scans', 'scan-cells')
 # The approach the scans are taken on: metres before the pose, along its heading.
 SCAN_FROM = 6.0
 SCAN_TO = 1.0
@@ -106,7 +109,7 @@ def validate_pose(grid: TerrainGrid, samples: int = 50, seed: int = 0,
 
     The pipelines are ``pipelines`` ((source, terrain model, contact model) triples) if given,
     else every combination of ``sources``, ``terrain_models`` and ``models``, in that order.
-    With the source ``scans`` the poses keep ``SCAN_FROM`` m from the terrain's edge.
+    With a scan source the poses keep ``SCAN_FROM`` m from the terrain's edge.
 
     Returns a JSON-ready dict: ``samples`` (simulated and predicted z, roll, pitch each),
     ``summary`` (errors of the first pipeline, named in ``summary_model``), ``models`` (errors
@@ -119,11 +122,12 @@ def validate_pose(grid: TerrainGrid, samples: int = 50, seed: int = 0,
     pipelines = list(dict.fromkeys(tuple(p) for p in pipelines))
     for source, _, _ in pipelines:
         if source not in SOURCES:
-            raise UserError(f'unknown fit source {source!r}; choose grid or scans')
+            raise UserError(f'unknown fit source {source!r}; choose one of {", ".join(SOURCES)}')
     vehicle = vehicle or Vehicle()
     xmin, xmax, ymin, ymax = grid.extent
     edge = margin + footprint_reach(vehicle)
-    if any(source == 'scans' for source, _, _ in pipelines):
+    scanning = any(source != 'grid' for source, _, _ in pipelines)
+    if scanning:
         edge += SCAN_FROM
     if xmax - xmin <= 2 * edge or ymax - ymin <= 2 * edge:
         raise UserError('terrain is too small to place the vehicle on')
@@ -132,7 +136,7 @@ def validate_pose(grid: TerrainGrid, samples: int = 50, seed: int = 0,
     records = []
     errors = {label: {k: [] for k in ERROR_KEYS} for label in labels}
     lidar = None
-    if any(source == 'scans' for source, _, _ in pipelines):
+    if scanning:
         from uneven_planner.sim.lidar import Lidar
         lidar = Lidar(**LIDAR)
     with HuskyWorld(grid) as world:
@@ -157,8 +161,12 @@ def validate_pose(grid: TerrainGrid, samples: int = 50, seed: int = 0,
                 if key not in surfaces:
                     if source == 'grid':
                         fitted = fit_patch(grid, (sim.x, sim.y), model=terrain_model)
-                    else:
+                    elif source == 'scans':
                         fitted = fit_points(scans[0], scans[1], model=terrain_model)
+                    else:
+                        cells = scans[0].copy()
+                        cells[:, 2] = grid.height_at(cells[:, 0], cells[:, 1])
+                        fitted = fit_points(cells, scans[1], model=terrain_model)
                     surfaces[key] = pose_model.terrain_grid(fitted, table_dtype=np.float32)
                 p = pose_model.predict_pose(surfaces[key], vehicle, sim.x, sim.y, sim.yaw,
                                             model=model)

@@ -3,7 +3,9 @@
 ``experiment pose-rough``: ``validate_pose`` on each rough kind (``sim.terrains.ROUGH_KINDS``)
 with the planner's pipeline (its terrain model and the one-sided contact model ``wheel3``,
 fitted from the terrain grid and from the robot's LiDAR scans) and the paper's configuration
-(the N = 100 Fourier model with the paper's four-wheel least squares) beside it.
+(the N = 100 Fourier model with the paper's four-wheel least squares) beside it; two
+diagnostic rows separate the causes: N = 100 Fourier with ``wheel3`` (the terrain model's
+share) and ``scan-cells`` (the scans' coverage with exact heights: the map cells' share).
 
 ``experiment plan-fidelity``: GD plans between start / goal pairs on each rough kind; at
 ``POSES_PER_PLAN`` poses evenly along each plan the Husky is settled in PyBullet at the plan's
@@ -30,7 +32,8 @@ from uneven_planner.sim.world import HuskyWorld
 PLANNER_CONTACT = 'wheel3'
 POSE_PIPELINES = (('grid', 'residual', PLANNER_CONTACT), ('scans', 'residual', PLANNER_CONTACT),
                   ('grid', 'fourier', 'paper'), ('scans', 'fourier', 'paper'),
-                  ('grid', 'fourier', PLANNER_CONTACT))
+                  ('grid', 'fourier', PLANNER_CONTACT),
+                  ('scan-cells', 'residual', PLANNER_CONTACT))
 POSES_PER_PLAN = 8
 # Goals of issue 8, degrees and centimetres.
 POSE_GOALS = {'median_deg': 0.4, 'p95_deg': 1.2, 'z_median_cm': 0.5}
