@@ -199,7 +199,7 @@ def plot_errors(results: dict[str, dict], path: str) -> None:
     import matplotlib.pyplot as plt
     first = next(iter(results.values()))
     models = list(first['models'])
-    fig, axes = plt.subplots(1, 3, figsize=(4.0 + 1.6 * len(models) * 3, 4.8))
+    fig, axes = plt.subplots(1, 3, figsize=(min(20.0, 4.0 + 0.9 * len(models) * 3), 5.0))
     units = {'z_cm': 'cm', 'roll_deg': 'deg', 'pitch_deg': 'deg'}
     for ax, key in zip(axes, ERROR_KEYS):
         data = [np.abs(np.concatenate([r['errors'][m][key] for r in results.values()]))
