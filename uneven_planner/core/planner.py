@@ -257,8 +257,9 @@ class Planner:
         self.compile_time_s = math.nan
 
     def prepare(self, terrain: pose_model.Terrain) -> pose_model.TerrainGrid:
-        """The terrain as the 5 cm bicubic grid the pose solver uses (``pose.terrain_grid``).
+        """The terrain as the bicubic grid the pose solver uses (``pose.terrain_grid``).
 
+        5 cm nodes for the Fourier series alone, the residual spline's 0.1 m knots with it.
         With ``config.float32_grid`` the table is built in float32 and then interpolated in
         float64: 4x faster to build, heights within 1e-6 m and slopes within 5e-5 of the
         float64 table.
