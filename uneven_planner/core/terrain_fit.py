@@ -47,7 +47,9 @@ DEFAULT_TERRAIN_MODEL = 'residual'
 # rough kinds, 8.5 mm for the paper's model) and N = 50 halves the ridge solve's cost.
 MODEL_FREQUENCIES = {'residual': 50, 'fourier': DEFAULT_FREQUENCIES}
 DEFAULT_KNOT_SPACING = 0.1  # metres, the residual spline's knots
-DEFAULT_FILL_SIGMA = 0.3  # metres, Gaussian of the residual's hole filling
+# Metres, Gaussian of the residual's hole filling: Q1 from scans on the rough kinds (seed 1, 20
+# poses, wheel3) had roll / pitch p95 1.13 / 1.17 / 1.39 deg at 0.15 / 0.3 / 0.6 m.
+DEFAULT_FILL_SIGMA = 0.3
 # Filled knots fade to zero below this Gaussian weight of observed knots around them.
 FILL_WEIGHT = 0.05
 # Longest period of the lattice, in patch diameters: >1 so that the disc's data need not be
