@@ -24,7 +24,8 @@ planner_node:
 
     # --- terrain patch and rolling map ---------------------------------------------------
     patch_radius: 7.0               # m, terrain fitted over this disc around the robot (paper)
-    num_frequencies: 100            # Fourier frequencies N (paper: 100)
+    num_frequencies: 50             # Fourier frequencies N (paper: 100; 50 under terrain_model
+                                    # residual's spline, chosen by held-out error)
     patch_margin: 0.6               # m, planning region inside patch_radius - margin
     region_half_width: 2.0          # m, half width of the region across the travel
     map_cell_size: 0.1              # m, rolling height map cells
@@ -120,3 +121,4 @@ planner_node:
     max_accel: 1.0                  # m/s^2, largest planned change of speed
     max_yaw_rate: 1.0               # rad/s, largest planned yaw rate (skid steer)
     w_limits: 100.0                 # weight of the limit cost (0: the paper's objective)
+    terrain_model: residual         # residual (Fourier + 0.1 m residual spline) | fourier (paper)
