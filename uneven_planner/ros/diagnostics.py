@@ -12,8 +12,9 @@ from typing import Any, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-OK_REASONS = ('ok', 'reached', 'no_goal')
-ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error')
+OK_REASONS = ('ok', 'reached', 'no_goal', 'recovering')
+ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error', 'goal_unsafe', 'unreachable',
+                 'stuck')
 
 
 def fmt(value: Optional[float], digits: int = 1) -> str:

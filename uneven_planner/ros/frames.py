@@ -15,7 +15,7 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 from rclpy.time import Time
-from uneven_planner.nav.receding_horizon import base_extrinsics, OdomLike
+from uneven_planner.nav.pose_history import base_extrinsics, OdomLike
 from uneven_planner.nav.transforms import Extrinsics, quat_to_rpy
 
 try:  # a full ROS 2 install has tf2; the PyPI wheels do not

@@ -70,9 +70,9 @@ from std_srvs.srv import Trigger
 from uneven_planner.core.planner import Planner
 from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
 from uneven_planner.nav.cloud_codec import CloudError
-from uneven_planner.nav.receding_horizon import CycleReport
-from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner, Status, warm_up
+from uneven_planner.nav.receding_horizon import CycleReport, RecedingHorizonPlanner, Status
 from uneven_planner.nav.stats import RateMeter
+from uneven_planner.nav.warm_up import warm_up
 from uneven_planner.ros import diagnostics, markers
 from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
 from uneven_planner.ros.conversions import make_twist_stamped

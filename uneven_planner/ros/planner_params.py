@@ -17,6 +17,7 @@ from typing import Any, Iterable, Mapping, Sequence
 
 from uneven_planner.core.planner import METHODS, PlannerConfig
 from uneven_planner.core.pose import MODELS
+from uneven_planner.core.terrain_fit import TERRAIN_MODELS
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.attitude import AttitudeEstimator
 from uneven_planner.nav.receding_horizon import RecedingHorizonConfig
@@ -40,8 +41,8 @@ NODE_PARAMETERS = (
               'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'),
     ParamSpec('control_rate_hz', 25.0, 'cmd_vel rate while a goal is active (steady clock)',
               20.0, 200.0),
-    ParamSpec('replan_period_s', 1.0, 'ROS-time seconds between planning cycles (each checks '
-              'the inputs and re-plans when due)', 0.1, 60.0, dynamic=True),
+    ParamSpec('replan_period_s', 0.5, 'ROS-time seconds between planning cycles (each '
+              're-plans from the newest fit)', 0.1, 60.0, dynamic=True),
     ParamSpec('map_update_rate_hz', 10.0, 'how often the newest cloud is added to the map '
               '(older unprocessed ones are dropped)', 0.5, 100.0),
     ParamSpec('cloud_pose_max_gap_s', 0.1, 'largest time between a sensor-frame cloud and '
@@ -70,7 +71,7 @@ RECEDING_DESCRIPTIONS = {
     'patch_radius': ('radius of the terrain patch fitted around the robot, m', 2.0, 30.0,
                      False),
     'num_frequencies': ('Fourier frequencies N of the terrain model', 10, 1000, False),
-    'patch_margin': ('clearance of the planning box from the patch edge (>= the footprint '
+    'patch_margin': ('clearance of the planning region from the patch edge (>= the footprint '
                      'reach), m', 0.0, 5.0, False),
     'map_cell_size': ('rolling map cell edge, m', 0.02, 1.0, False),
     'map_keep_radius': ('map cells farther than this from the robot are forgotten, m',
@@ -85,8 +86,6 @@ RECEDING_DESCRIPTIONS = {
     'min_goal_coverage': ('observed fraction of that disc', 0.0, 1.0, True),
     'min_progress': ('a local goal must be this much closer to the goal than the start, m',
                      0.01, 5.0, True),
-    'max_goal_slope_deg': ('steepest fitted slope accepted at a (local) goal, deg',
-                           0.0, 60.0, True),
     'odom_timeout_s': ('older odometry stops the robot, s', 0.01, 60.0, True),
     'cloud_timeout_s': ('with no cloud stamped this recently the robot stops, s',
                         0.05, 600.0, True),
@@ -97,8 +96,21 @@ RECEDING_DESCRIPTIONS = {
     'safety_horizon_s': ('how far ahead a plan is checked, s', 0.1, 600.0, True),
     'replan_lead_s': ('a new plan starts this long after its cycle began (~ the replan '
                       'latency), s', 0.0, 10.0, True),
-    'replan_remaining_s': ('a plan to a local goal is kept until this much of it remains '
-                           '(above the horizon: re-plan every cycle), s', 0.0, 1000.0, True),
+    'max_attitude_deg': ('largest predicted roll or pitch accepted ahead, deg', 1.0, 90.0,
+                         True),
+    'max_misfit_m': ('largest terrain-model misfit to the observed ground around a plan or '
+                     'a goal, m', 0.001, 10.0, True),
+    'region_half_width': ('half width of the planning region across the travel, m',
+                          0.1, 10.0, True),
+    'nominal_speed': ('speed a plan horizon is sized for, m/s (0: the fixed horizon)',
+                      0.0, 10.0, True),
+    'nominal_accel': ('ramps of that sizing, m/s^2', 0.01, 10.0, True),
+    'min_horizon_s': ('shortest plan horizon, s', 0.1, 100.0, True),
+    'stuck_time_s': ('no progress this long starts a recovery, then ends the goal, s',
+                     0.5, 3600.0, False),
+    'stuck_progress_m': ('what counts as progress towards the goal, m', 0.01, 10.0, False),
+    'recoveries': ('back-off manoeuvres before a goal is given up', 0, 100, False),
+    'recovery_distance': ('how far a recovery backs off, m', 0.05, 5.0, True),
     'max_tracking_error': ('farther from the reference, re-plan from odometry, m',
                            0.01, 100.0, True),
     'refit_distance': ('re-use the terrain fit within this distance when no cloud came, m',
@@ -161,9 +173,15 @@ PLANNER_DESCRIPTIONS = {
     'rtol': ('gd: relative cost change of the stopping rule', 1e-12, 1.0, False),
     'xtol': ('gd: coefficient step of the stopping rule, m', 1e-9, 10.0, False),
     'float32_grid': 'tabulate the fitted terrain in float32 for the pose solver',
+    'max_speed': ('the base\'s top speed, a plan limit, m/s', 0.05, 10.0, True),
+    'max_accel': ('largest planned change of speed, m/s^2', 0.05, 20.0, True),
+    'max_yaw_rate': ('largest planned yaw rate (skid steer), rad/s', 0.05, 10.0, True),
+    'w_limits': ('weight of the limit cost (0: the paper\'s objective)', 0.0, 1e9, True),
+    'terrain_model': 'terrain model of the patch: residual (Fourier + 0.1 m spline) | fourier',
 }
 
-CHOICES = {'map_reduce': ('mean', 'max'), 'method': METHODS, 'pose_model': MODELS}
+CHOICES = {'map_reduce': ('mean', 'max'), 'method': METHODS, 'pose_model': MODELS,
+           'terrain_model': TERRAIN_MODELS}
 
 
 def _ros_value(value: Any) -> Any:
