@@ -536,7 +536,7 @@ def test_a_moved_goal_replans_from_the_reference_without_stopping(terrain_grid):
     assert rh.command(11.0)[2].reason == 'ok'  # still driving the old plan
     report = rh.cycle(11.0)
     assert report.planned and report.start_time > 11.0  # from the reference, ahead
-    assert planner.problems[-1].goal_pos == (4.0, 0.5)
+    assert report.local_goal == pytest.approx((4.0, 0.5))
 
 
 def test_goal_change_during_planning_discards_the_plan(terrain_grid):
@@ -553,7 +553,8 @@ def test_goal_change_during_planning_discards_the_plan(terrain_grid):
     report = rh.cycle(11.0)
     assert not report.planned
     rh.planner = planner
-    assert rh.cycle(11.0).planned and planner.problems[-1].goal_pos == (-3.0, 0.0)
+    report = rh.cycle(11.0)
+    assert report.planned and report.local_goal == pytest.approx((-3.0, 0.0))
 
 
 def test_pose_history_and_sensor_transform():

@@ -288,6 +288,7 @@ class RecedingHorizonPlanner:
         self._goal: Optional[np.ndarray] = None
         self._reached = False
         self._goal_moved = False  # set by set_goal; a plan solved before it is dropped
+        self._plan_for_old_goal = False  # the followed plan leads to a goal since replaced
         self._no_goal_message = 'no goal received yet'
         self._terminal: Optional[Status] = None
         self._recovering_until = -math.inf
@@ -351,6 +352,7 @@ class RecedingHorizonPlanner:
                 return False
             self._goal = goal
             self._goal_moved = True
+            self._plan_for_old_goal = True
             restart = self._reached or self._terminal is not None \
                 or (self._reference is None and self._pending is None)
             self._reached = False
@@ -455,13 +457,14 @@ class RecedingHorizonPlanner:
         if self._terminal is not None:
             return self._terminal
         return input_gate(now, self._odom, self._odom_stamp, self._goal, self._cloud_stamp,
-                          cfg.odom_timeout_s, cfg.cloud_timeout_s)
+                          cfg.odom_timeout_s, cfg.cloud_timeout_s, self._no_goal_message)
 
     def _stop(self, status: Status) -> None:
         """Drop the plan and the controller's state; commands are (0, 0) (lock held)."""
         self._reference = None
         self._pending = None
         self._warm = None
+        self._plan_for_old_goal = False
         self._epoch += 1
         self._controller = TrackingController(**self._tracking)
         self._plan_status = status
@@ -562,7 +565,8 @@ class RecedingHorizonPlanner:
                 'odom': odom, 'robot': robot, 'goal': self._goal.copy(),
                 'reference': self._pending or self._reference, 'warm': self._warm,
                 'epoch': self._epoch, 'coverage': coverage, 'map_cells': len(self.map),
-                'recovering': now < self._recovering_until}
+                'recovering': now < self._recovering_until,
+                'old_goal_plan': self._plan_for_old_goal}
 
     def _misfit(self, coverage: CoverageGrid, pos: np.ndarray) -> float:
         """Return the largest model misfit within the footprint of the positions (m)."""
@@ -619,6 +623,8 @@ class RecedingHorizonPlanner:
         sample = snap['points'][::max(1, len(snap['points']) // _MISFIT_POINTS)]
         coverage.add_misfit(sample, model_misfit(terrain, sample))
         kept = self._recheck(now, reference, terrain, coverage, base)
+        # A plan to a goal since replaced is re-planned from, never fallen back on.
+        fallback = None if snap['old_goal_plan'] else reference
         start_time, start_pos, start_vel, start_acc, start_yaw = self._start_state(
             now, odom, reference)
         local = choose_local_goal(np.asarray(start_pos), goal, coverage, cfg.reach,
@@ -628,12 +634,12 @@ class RecedingHorizonPlanner:
         with self._lock:
             self._last_local = local
         if local.point is None:
-            following = reference is not None and kept is None and now < reference.end_time
+            following = fallback is not None and kept is None and now < fallback.end_time
             if local.goal_unsafe is not None and not following:
                 return self._finish(now, snap['epoch'], Status(
                     'goal_unsafe', f'{local.goal_unsafe}; stopped at the closest safe point, '
                     f'{np.hypot(*(goal - robot)):.2f} m from the goal'), base)
-            return self._keep_or_fail(now, snap['epoch'], kept, reference, Status(
+            return self._keep_or_fail(now, snap['epoch'], kept, fallback, Status(
                 'low_coverage', local.message), base, self._clock() - started)
         base.update(local_goal=(float(local.point[0]), float(local.point[1])),
                     is_final=local.final)
@@ -653,11 +659,11 @@ class RecedingHorizonPlanner:
             result = self.planner.plan(terrain, problem, warm=snap['warm'], frame=frame)
             solve_time = self._clock() - solve_start
         except (PlanningError, ProjectionError) as error:
-            return self._keep_or_fail(now, snap['epoch'], kept, reference,
+            return self._keep_or_fail(now, snap['epoch'], kept, fallback,
                                       Status('infeasible', str(error)), base,
                                       self._clock() - started)
         except (ValueError, ArithmeticError, RuntimeError) as error:
-            return self._keep_or_fail(now, snap['epoch'], kept, reference, Status(
+            return self._keep_or_fail(now, snap['epoch'], kept, fallback, Status(
                 'planner_error', f'{type(error).__name__}: {error}'), base,
                 self._clock() - started)
         latency = self._clock() - started
@@ -673,7 +679,7 @@ class RecedingHorizonPlanner:
             status = check_misfit(self._misfit(coverage, np.asarray(result.pos)[mask]),
                                   cfg.max_misfit_m, 'along the new plan')
         if status is not None:
-            return self._keep_or_fail(now, snap['epoch'], kept, reference, status, base,
+            return self._keep_or_fail(now, snap['epoch'], kept, fallback, status, base,
                                       latency)
         plan = Reference.from_result(result, start_time, final=local.final)
         target = ('the goal' if local.final else
@@ -760,6 +766,7 @@ class RecedingHorizonPlanner:
             self._pending = plan
             self._warm = result
             self._plan_status = status
+            self._plan_for_old_goal = False
             self._blocked = None
             return self._report(CycleReport(now, status, planned=True, latency_s=latency,
                                             **base))

@@ -173,10 +173,10 @@ PLANNER_DESCRIPTIONS = {
     'rtol': ('gd: relative cost change of the stopping rule', 1e-12, 1.0, False),
     'xtol': ('gd: coefficient step of the stopping rule, m', 1e-9, 10.0, False),
     'float32_grid': 'tabulate the fitted terrain in float32 for the pose solver',
-    'max_speed': ('the base\'s top speed, a plan limit, m/s', 0.05, 10.0, True),
+    'max_speed': ("the base's top speed, a plan limit, m/s", 0.05, 10.0, True),
     'max_accel': ('largest planned change of speed, m/s^2', 0.05, 20.0, True),
     'max_yaw_rate': ('largest planned yaw rate (skid steer), rad/s', 0.05, 10.0, True),
-    'w_limits': ('weight of the limit cost (0: the paper\'s objective)', 0.0, 1e9, True),
+    'w_limits': ("weight of the limit cost (0: the paper's objective)", 0.0, 1e9, True),
     'terrain_model': 'terrain model of the patch: residual (Fourier + 0.1 m spline) | fourier',
 }
 
