@@ -95,7 +95,7 @@ planner_node:
     w_acc: 1.0                      # acceleration term of the kinematic cost
     w_curv: 1.0                     # squared-curvature term of the kinematic cost
     use_stability: true             # false: kinematic cost only (the --no-stability baseline)
-    pose_model: reduced             # paper | reduced | wheel | wheel3
+    pose_model: wheel3              # paper | reduced | wheel | wheel3
     warm_iterations: 2              # gd: Gauss-Newton iterations from the previous poses
     detours: [-3.0, -1.5, 1.5, 3.0] # gd: lateral offsets (m) of the candidate starts
     starts: 1                       # gd: candidates that descend side by side

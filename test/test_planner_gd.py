@@ -61,8 +61,10 @@ def test_descent_lowers_the_cost_and_stays_feasible(planner, hazard):
                                atol=1e-12)
 
 
-def test_active_bounds_hold(planner, hazard):
-    # A corridor narrower than the detour the descent wants: the projection clips it.
+def test_active_bounds_hold(hazard):
+    # A corridor narrower than the detour the descent wants: the projection clips it. (With
+    # point contacts the descent wants ~1 m here; the one-sided default, ~0.1 m.)
+    planner = GradientPlanner(BASIS, VEHICLE, costs.CostConfig(pose_model='reduced'))
     problem = _problem(box=((-4.4, -0.6), (4.4, 0.6)))
     solution = planner.solve(hazard, problem)
     _assert_feasible(solution.xi, problem)

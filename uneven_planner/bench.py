@@ -40,7 +40,7 @@ def _timed(fn: Callable[[], object], repeats: int) -> tuple[float, float]:
     return first, float(np.median(times))
 
 
-def bench_pose(repeats: int = 20, model: str = pose_model.DEFAULT_MODEL) -> dict:
+def bench_pose(repeats: int = 20, model: str = PlannerConfig().pose_model) -> dict:
     """Pose prediction: 100 poses (a trajectory), 100 x 100 (a CEM batch), the VJP of 100."""
     vehicle = Vehicle()
     grid = make_terrain('hills', seed=0)
@@ -62,7 +62,7 @@ def bench_pose(repeats: int = 20, model: str = pose_model.DEFAULT_MODEL) -> dict
         return jnp.sum(p.z) + jnp.sum(p.roll ** 2) + jnp.sum(p.pitch ** 2)
 
     vjp = jax.jit(jax.grad(scalar, argnums=(0, 1, 2)))
-    out = {'pose_model': model}
+    out = {'pose_model': model, 'num_frequencies': terrain.num_frequencies}
     out['pose_100_compile_s'], out['pose_100_ms'] = _timed(
         lambda: poses(surface, x, y, yaw), repeats)
     out['pose_10000_compile_s'], out['pose_10000_ms'] = _timed(
@@ -102,10 +102,11 @@ def bench_plans(repeats: int = 5) -> dict:
 def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
     """All figures of DESIGN.md's ``bench`` plus the machine they were measured on.
 
-    The pose figures without a model in their key are the default model's (``wheel3``); the
-    others follow as ``pose_100_<model>_ms``, ``pose_10000_<model>_ms`` and
-    ``pose_vjp_100_<model>_ms``.
+    The pose figures without a model in their key are the planner's pose model's (named in
+    ``planner_pose_model``; ``num_frequencies`` is the terrain model's N); every model's follow
+    as ``pose_100_<model>_ms``, ``pose_10000_<model>_ms`` and ``pose_vjp_100_<model>_ms``.
     """
+    planner_model = PlannerConfig().pose_model
     result = {
         'machine': {'platform': platform.platform(), 'python': platform.python_version(),
                     'cpu_count': os.cpu_count(), 'jax': jax.__version__,
@@ -117,12 +118,12 @@ def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
     result['terrain_fit_ms'] = fit['terrain_fit_ms']
     result['terrain_fit_compile_s'] = fit['terrain_fit_compile_ms'] / 1e3
     result['terrain_fit_points'] = fit['terrain_fit_points']
-    result.update(bench_pose(repeats))
-    # The other contact models' headline figures, as pose_100_<model>_ms etc.
+    result['planner_pose_model'] = planner_model
+    result.update(bench_pose(repeats, model=planner_model))
+    # Every contact model's headline figures, as pose_100_<model>_ms etc.
     for model in pose_model.MODELS:
-        if model != pose_model.DEFAULT_MODEL:
-            figures = bench_pose(repeats, model=model)
-            for key in ('pose_100_ms', 'pose_10000_ms', 'pose_vjp_100_ms'):
-                result[f'{key[:-3]}_{model}_ms'] = figures[key]
+        figures = result if model == planner_model else bench_pose(repeats, model=model)
+        for key in ('pose_100_ms', 'pose_10000_ms', 'pose_vjp_100_ms'):
+            result[f'{key[:-3]}_{model}_ms'] = figures[key]
     result.update(bench_plans(plan_repeats))
     return result

@@ -47,8 +47,8 @@ class CostConfig:
             terrain the Husky can climb, and c_s would only even out the margins.
         use_stability: False drops c_s from the objective (the ``--no-stability`` plan); the
             poses and c_s are still computed, for the reports.
-        pose_model: one of ``pose.MODELS``; 'reduced' (point contacts under the hubs) has 5x
-            cheaper gradients than 'wheel' on the CPU.
+        pose_model: one of ``pose.MODELS``; 'wheel3' (one-sided contact, the closest to the
+            physics) by default.
         pose_iterations: Gauss-Newton iterations of a cold start (None: the model's default).
         min_speed: speed (m/s) below which the heading is carried over from a moving sample.
     """
@@ -60,7 +60,7 @@ class CostConfig:
     w_theta: float = 0.2
     epsilon: float = math.radians(36.0)
     use_stability: bool = True
-    pose_model: str = 'reduced'
+    pose_model: str = 'wheel3'
     pose_iterations: Optional[int] = None
     min_speed: float = 1e-2
 

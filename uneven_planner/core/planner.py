@@ -15,8 +15,8 @@ axis-aligned box in the coordinates it is written in) and the trajectory comes b
 world.
 
 Defaults, measured on the generated terrains (start (-3.5, 0), goal (3.5, 0)): the pose
-model ``'reduced'`` (point contacts under the hubs; 5x cheaper gradients than ``'wheel'`` on
-the CPU, plans within 0.02 deg of the 'paper' and 'wheel' models' margins), w_stability 20,
+model ``'wheel3'`` (one-sided contact: the rigid Husky on three wheels, as PyBullet's rests on
+most uneven ground; continuous where its stance flips), w_stability 20,
 epsilon 36 deg, w_theta 0.2 (the paper's larger value). On 15 terrains (five kinds, three
 seeds) the mean worst-case margin was 34.6 deg for GD, 34.2 for CEM-100, 31.9 for CEM-20 and
 30.5 without c_s (37.8 / 37.6 / 28.3 / 24.7 on the ``hazard`` kind), with two descending GD
@@ -100,7 +100,7 @@ class PlannerConfig:
     w_acc: float = 1.0
     w_curv: float = 1.0
     use_stability: bool = True
-    pose_model: str = 'reduced'
+    pose_model: str = 'wheel3'
     warm_iterations: int = 2
     detours: tuple[float, ...] = (-3.0, -1.5, 1.5, 3.0)
     starts: int = 1

@@ -61,8 +61,9 @@ from uneven_planner.core.vehicle import Vehicle
 MODELS = ('paper', 'reduced', 'wheel', 'wheel3')
 # The best match to the PyBullet Husky in validate-pose (one-sided three-wheel contact).
 DEFAULT_MODEL = 'wheel3'
-DEFAULT_ITERATIONS = {'paper': 4, 'reduced': 4, 'wheel': 4, 'wheel3': 3}
+DEFAULT_ITERATIONS = {'paper': 4, 'reduced': 4, 'wheel': 4, 'wheel3': 2}
 WHEEL_REFINEMENTS = 1  # contact-point refinements of the 'wheel' models (see _wheel_contact)
+STANCE_ITERATIONS = 2  # Newton steps per 'wheel3' stance after the fit's linearisation
 GRID_RESOLUTION = 0.05  # metres
 GRID_HALF_SIZE = PATCH_RADIUS + 0.5  # metres: the 7 m patch plus the wheels' reach
 
@@ -361,34 +362,57 @@ def _reduced_gaps(u, theta):
     return c[2] - surface(terrain, c[0], c[1])[0]
 
 
-def _wheel_contact(u, theta, refinements=WHEEL_REFINEMENTS):
-    """Signed distance of each wheel disc to the terrain, and the disc's contact point.
+def _hubs(u, theta):
+    """World wheel centres (components of shape (4,)), the axle and the body z axis at u."""
+    c, trig = _world(u, theta, theta[1].wheel)
+    zero, one = jnp.zeros_like(u[0]), jnp.ones_like(u[0])
+    return c, _rotate(trig, (zero, one, zero)), _rotate(trig, (zero, zero, one))
+
+
+def _below_hubs(hubs, radius):
+    """Horizontal position of each disc's point straight below its hub in the body frame."""
+    c, _, up = hubs
+    return c[0] - radius * up[0], c[1] - radius * up[1]
+
+
+def _disc(hubs, theta, q):
+    """Signed distance of each wheel disc to the terrain's tangent plane at q, and its contact.
 
     A disc with centre c, radius r and axle a touches a plane with unit normal n at
     c - r m / |m|, m = n - (n.a) a (the normal projected onto the wheel plane), and its signed
-    distance to the plane is n.(c - Q) - r |m| for a point Q of the plane. The normal is taken
-    at the body contact point c - r R e_z, then ``refinements`` times at the contact point
-    found, and the gap is measured to the tangent plane there. That distance is stationary in
-    the tangent point, so its error is second order in the remaining contact-point error.
+    distance to the plane through Q = (q, f(q)) is n.(c - Q) - r |m|. Returns that distance
+    and the touching point c - r m / |m|, whose horizontal part is the next q: the exact
+    contact is the fixed point q*, where the distance is stationary in q for a touching wheel
+    (d gap / dq = gap d(log n_z) / dq), so a wheel's gap and its derivatives at fixed q* are
+    those of the exact contact.
     """
     terrain, geometry = theta[:2]
-    c, trig = _world(u, theta, geometry.wheel)
-    zero, one = jnp.zeros_like(u[0]), jnp.ones_like(u[0])
-    axle = _rotate(trig, (zero, one, zero))
-    up = _rotate(trig, (zero, zero, one))
+    c, axle, _ = hubs
     radius = geometry.radius
-    qx, qy = c[0] - radius * up[0], c[1] - radius * up[1]
-    for step in range(refinements + 1):
-        zq, dzdx, dzdy = surface(terrain, qx, qy)
-        scale = jax.lax.rsqrt(1.0 + dzdx * dzdx + dzdy * dzdy)
-        normal = (-dzdx * scale, -dzdy * scale, scale)
-        along = _vdot(normal, axle)
-        side = jnp.sqrt(1.0 - along * along)
-        direction = tuple((normal[k] - along * axle[k]) / side for k in range(3))
-        if step < refinements:
-            qx, qy = c[0] - radius * direction[0], c[1] - radius * direction[1]
-    gap = _vdot(normal, (c[0] - qx, c[1] - qy, c[2] - zq)) - radius * side
+    zq, dzdx, dzdy = surface(terrain, q[0], q[1])
+    scale = jax.lax.rsqrt(1.0 + dzdx * dzdx + dzdy * dzdy)
+    normal = (-dzdx * scale, -dzdy * scale, scale)
+    along = _vdot(normal, axle)
+    side = jnp.sqrt(1.0 - along * along)
+    direction = tuple((normal[k] - along * axle[k]) / side for k in range(3))
+    gap = _vdot(normal, (c[0] - q[0], c[1] - q[1], c[2] - zq)) - radius * side
     return gap, tuple(c[k] - radius * direction[k] for k in range(3))
+
+
+def _wheel_contact(u, theta, refinements=WHEEL_REFINEMENTS):
+    """Signed distance of each wheel disc to the terrain, and the disc's contact point.
+
+    The tangent point starts below the hub (``_below_hubs``) and is refined ``refinements``
+    times through ``_disc``; the gap is measured to the tangent plane at the last point. That
+    distance is stationary in the tangent point, so its error is second order in the
+    remaining contact-point error.
+    """
+    hubs = _hubs(u, theta)
+    q = _below_hubs(hubs, theta[1].radius)
+    for _ in range(refinements + 1):
+        gap, contact = _disc(hubs, theta, q)
+        q = contact[:2]
+    return gap, contact
 
 
 def _wheel_gaps(u, theta):
@@ -405,7 +429,7 @@ def _paper_residuals(u, theta):
     return jnp.concatenate([body[k] - contacts[k] for k in range(3)] + [ground])
 
 
-_GAPS = {'reduced': _reduced_gaps, 'wheel': _wheel_gaps, 'wheel3': _wheel_gaps}
+_GAPS = {'reduced': _reduced_gaps, 'wheel': _wheel_gaps}
 
 
 def _residual_vector(model, u, theta, mask):
@@ -558,48 +582,167 @@ def _iterate(step, u, iterations):
                              unroll=True)
 
 
-def _one_sided(start, theta, iterations, tol, all_stances):
-    """'wheel3': the four-wheel fit and the three-wheel stance the vehicle rests in.
+def _disc_step(u, q, theta, mask):
+    """One Gauss-Newton step on the disc gaps with the contact points q held, and the new q.
 
-    The stances lift one wheel of the diagonal that floats in the four-wheel fit: its gaps
-    form a twist (+d, -d, +d, -d), which the pose's three degrees of freedom cannot change to
-    first order, so its sign at the start pose already names that diagonal (``all_stances``
-    tries all four). The fit and the stances are solved together (one batched solve; each
-    stance is a square system, so Gauss-Newton is Newton there). A stance is admissible if its
-    lifted wheel does not penetrate; of those the one with the lowest centre of mass is kept
-    (else the least penetrating). Returns the fit, the stance, its contact mask and whether
-    both converged.
+    Held contacts make the Jacobian w.r.t. u a function of the hubs and the axle alone (no
+    terrain curvature); it is exact for every wheel that touches (see ``_disc``), and the
+    contacts converge with the pose. Returns the new u, the new q, the step's size and the
+    gaps g and Jacobian columns at u (for ``_stances``).
     """
-    geometry, yaw = theta[1], theta[4]
+    def gaps(v):
+        return _disc(_hubs(v, theta), theta, q)
+
+    (g, contact), columns = _columns_aux(gaps, u)
+    normal = tuple(tuple(_wsum(mask * columns[i] * columns[j]) for j in range(3))
+                   for i in range(3))
+    d = _solve3(normal, tuple(_wsum(mask * columns[i] * g) for i in range(3)))
+    new = tuple(u[i] - d[i] for i in range(3))
+    size = functools.reduce(jnp.maximum, [jnp.abs(di) for di in d])
+    return new, contact[:2], size, g, columns
+
+
+def _columns_aux(fun, u):
+    """fun(u) = (value, aux) and the value's three partial derivatives (forward mode)."""
+    value, aux = fun(u)
+    columns = []
+    for i in range(3):
+        def partial(a, i=i):
+            return fun(tuple(a if j == i else u[j] for j in range(3)))[0]
+        columns.append(jax.jvp(partial, (u[i],), (jnp.ones_like(u[i]),))[1])
+    return (value, aux), columns
+
+
+def _null_vector(columns):
+    """The twist direction: n with n^T J = 0 for the 4 x 3 Jacobian J (signed 3 x 3 minors).
+
+    The four-wheel least-squares residual is |n.g| / |n| to first order, and the stance
+    lifting wheel j (three gaps zero) leaves wheel j at n.g / n_j: whatever the pose, n.g
+    cannot change to first order.
+    """
+    rows = [tuple(columns[k][i] for k in range(3)) for i in range(4)]
+
+    def det(a, b, c):
+        return _vdot(a, _cross(b, c))
+
+    return (det(rows[1], rows[2], rows[3]), -det(rows[0], rows[2], rows[3]),
+            det(rows[0], rows[1], rows[3]), -det(rows[0], rows[1], rows[2]))
+
+
+@jax.custom_jvp
+def _stance(u, q, theta, mask):
+    """Identity on a converged stance u (three gaps zero); its derivative is the implicit one.
+
+    With the three touching gaps g_M(u, theta) = 0, du = -J_M^-1 (dg_M / dtheta) dtheta; at the
+    held exact contacts q both J_M and dg_M / dtheta are partial derivatives (see ``_disc``),
+    so no terrain curvature enters.
+    """
+    return u
+
+
+def _stance_jvp(primals, tangents):
+    """Forward-mode rule of ``_stance``; reverse mode transposes it."""
+    u, q, theta, mask = primals
+    dtheta = tangents[2]
+    leaves, treedef = jax.tree.flatten(theta)
+    dleaves = treedef.flatten_up_to(dtheta)
+    active = [i for i, d in enumerate(dleaves) if not isinstance(d, SymbolicZero)]
+    if not active:
+        return u, jnp.zeros_like(u)
+    v = (u[0], u[1], u[2])
+
+    def gaps(values):
+        full = list(leaves)
+        for i, value in zip(active, values):
+            full[i] = value
+        full = treedef.unflatten(full)
+        return _disc(_hubs(v, full), full, q)[0]
+
+    _, dg = jax.jvp(gaps, ([leaves[i] for i in active],), ([dleaves[i] for i in active],))
+    (_, _), columns = _columns_aux(lambda w: _disc(_hubs(w, theta), theta, q), v)
+    normal = tuple(tuple(_wsum(mask * columns[i] * columns[j]) for j in range(3))
+                   for i in range(3))
+    du = _solve3(normal, tuple(_wsum(mask * columns[i] * dg) for i in range(3)))
+    return u, -jnp.stack(du)
+
+
+_stance.defjvp(_stance_jvp, symbolic_zeros=True)
+
+
+def _smoothstep(t):
+    """C1 step from 0 (t <= -1) to 1 (t >= 1)."""
+    x = jnp.clip(0.5 + 0.5 * t, 0.0, 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def _one_sided(start, theta, live, iterations, tol, unrolled):
+    """'wheel3': the rigid vehicle on the two three-wheel stances of its rocking diagonal.
+
+    ``iterations`` Gauss-Newton steps of the four-wheel fit (contacts held, ``_disc_step``)
+    give the linearisation g + J du whose twist n.g (``_null_vector``) names the floating
+    diagonal: the stances lifting either of its wheels are the two in which the vehicle can
+    rest. From the last linearisation each stance is a 3 x 3 solve; ``STANCE_ITERATIONS``
+    Newton steps per stance, batched, make them exact.
+
+    Which stance: rocking by phi from one stance to the other about the supporting diagonal
+    moves the centre of mass, at height h above that axis, sideways by h phi. Where its
+    heights in the two stances differ by more than h phi^2 / 2 (a horizontal distance from
+    the axis beyond h phi / 2) only the lower stance is statically stable, and the vehicle
+    rests there. Within that band both are (the centre of mass rises in between): which one
+    the robot sits in depends on how it got there, and the rigid choice of the lower one
+    would make the pose jump by phi where the heights cross. There the stances are blended,
+    a C1 ``_smoothstep`` of the height difference over the band, so the pose is continuous,
+    moving at most ~1.5 / h radians per metre of the centre of mass's travel.
+
+    ``theta`` is held (no gradient), ``live`` carries the gradients (``_stance``). Returns the
+    blended pose, the twist direction n / |n| at the fit (for the residual) and whether the
+    stances converged.
+    """
+    geometry, yaw = live[1], live[4]
     dtype = geometry.radius.dtype
-    if all_stances:
-        candidates = jnp.arange(4)
-    else:
-        gap = _wheel_gaps(start, theta)
-        twist = gap[0] - gap[1] + gap[2] - gap[3]
-        candidates = jnp.where(twist > 0, jnp.array([0, 2]), jnp.array([1, 3]))
-    masks = jnp.concatenate([jnp.ones((1, 4), dtype),
-                             1.0 - jax.nn.one_hot(candidates, 4, dtype=dtype)])
-    solved, lasts = jax.vmap(lambda m: _iterate(
-        lambda v: _gn_step(_wheel_gaps, v, theta, m), start, iterations))(masks)
-    fit = jnp.stack([s[0] for s in solved])
-    stances = tuple(s[1:] for s in solved)
-    gaps = jax.vmap(lambda v: _wheel_gaps(v, theta))(stances)
-    lifted = jnp.take_along_axis(gaps, candidates[:, None], axis=1)[:, 0]
-    com_z = stances[0] + _rotate(_trig(yaw, stances[1], stances[2]), tuple(geometry.com))[2]
-    valid = lifted >= -10.0 * tol
-    choice = jnp.where(jnp.any(valid), jnp.argmin(jnp.where(valid, com_z, jnp.inf)),
-                       jnp.argmax(lifted))
-    converged = (lasts[0] < tol) & (lasts[1 + choice] < tol)
-    return fit, jnp.stack([s[choice] for s in stances]), masks[1 + choice], converged
+    ones = jnp.ones(4, dtype)
+    u = start
+    q = _below_hubs(_hubs(u, theta), geometry.radius)
+    for _ in range(iterations):
+        at = u
+        u, q, _, g, columns = _disc_step(u, q, theta, ones)
+    n = jnp.stack(_null_vector(columns))
+    n = n / jnp.sqrt(jnp.sum(n * n))
+    twist = jnp.sum(n * g) * (n[0] - n[1] + n[2] - n[3])
+    lifted = jnp.where(twist > 0, jnp.array([0, 2]), jnp.array([1, 3]))
+    masks = 1.0 - jax.nn.one_hot(lifted, 4, dtype=dtype)
+
+    def stance(mask):
+        normal = tuple(tuple(_wsum(mask * columns[i] * columns[j]) for j in range(3))
+                       for i in range(3))
+        d = _solve3(normal, tuple(_wsum(mask * columns[i] * g) for i in range(3)))
+        v, p = tuple(at[i] - d[i] for i in range(3)), q
+        for _ in range(STANCE_ITERATIONS):
+            v, p, size, _, _ = _disc_step(v, p, theta, mask)
+        v = jnp.stack(v)
+        if not unrolled:
+            v = _stance(jax.lax.stop_gradient(v), jax.lax.stop_gradient(p), live, mask)
+        return v, size
+
+    poses, sizes = jax.vmap(stance)(masks)
+    trig = _trig(yaw, poses[:, 1], poses[:, 2])
+    com_z = poses[:, 0] + _rotate(trig, tuple(geometry.com))[2]
+    zero, one = jnp.zeros_like(com_z), jnp.ones_like(com_z)
+    up = _rotate(trig, (zero, zero, one))
+    tilt = _cross(tuple(a[0] for a in up), tuple(a[1] for a in up))  # |.| = rocking angle
+    height = geometry.com[2] - geometry.contact[2, 0]  # of the centre of mass above the axis
+    band = 0.5 * height * (_vdot(tilt, tilt) + jnp.asarray(1e-12, dtype))
+    w = _smoothstep((com_z[1] - com_z[0]) / band)
+    # A Newton step of size s leaves an error of about s^2 (the systems curve by < 1 / m).
+    converged = jnp.all(sizes * sizes < tol)
+    return w * poses[0] + (1.0 - w) * poses[1], jax.lax.stop_gradient(n), converged
 
 
-def _predict_one(model, iterations, unrolled, theta, warm, all_stances=False):
+def _predict_one(model, iterations, unrolled, theta, warm):
     """Pose of one planar pose; theta = (terrain, geometry, x, y, yaw).
 
     With ``unrolled`` the solver's iterations are differentiated instead of the optimality
-    condition (slower; a reference for the implicit gradients); ``all_stances``: see
-    ``_one_sided``.
+    condition (slower; a reference for the implicit gradients).
     """
     terrain, geometry = theta[:2]
     tol = _tolerance(geometry.radius.dtype)
@@ -608,23 +751,26 @@ def _predict_one(model, iterations, unrolled, theta, warm, all_stances=False):
     if not unrolled:
         start = jax.lax.stop_gradient(start)
     ones = jnp.ones(4, geometry.radius.dtype)
-    mask = ones
+    if model == 'wheel3':
+        u, twist, converged = _one_sided(start, fixed, theta, iterations, tol, unrolled)
+        pose = (u[0], u[1], u[2])
+        gaps, contacts = _wheel_contact(pose, theta)
+        # n.g is the four-wheel residual whatever the pose, to first order (_null_vector).
+        return Pose(z=u[0], roll=u[1], pitch=u[2], contacts=jnp.stack(contacts, axis=-1),
+                    residual=jnp.abs(jnp.sum(twist * gaps)), gaps=gaps, converged=converged)
     if model == 'paper':
         body, _ = _world(start, fixed, geometry.contact)
         ground = surface(terrain, body[0], body[1])[0]
         state, last = _iterate(lambda s: _paper_step(s, fixed),
                                start + (body[0], body[1], ground), iterations)
         u = four = jnp.concatenate([jnp.stack(state[:3])] + list(state[3:]))
-        converged = last < tol
-    elif model == 'wheel3':
-        four, u, mask, converged = _one_sided(start, fixed, iterations, tol, all_stances)
     else:
         state, last = _iterate(lambda v: _gn_step(_GAPS[model], v, fixed, ones), start,
                                iterations)
         u = four = jnp.stack(state)
-        converged = last < tol
+    converged = last < tol
     if not unrolled:
-        u = _implicit(model, jax.lax.stop_gradient(u), theta, mask)
+        u = _implicit(model, jax.lax.stop_gradient(u), theta, ones)
         four = jax.lax.stop_gradient(four)  # the residual's gradient is its partial derivative
     residual = _safe_norm(_residual_vector(model, four, theta, ones))
     pose = (u[0], u[1], u[2])
