@@ -22,10 +22,11 @@ Models (``model``, static):
         hub; the residual is the disc's signed distance to the terrain's tangent plane at the
         contact point (found by one refinement from the point under the hub), so the disc
         touches the surface along its normal, not at a point under the hub.
-    ``'wheel3'``: one-sided contact with the wheel geometry: the four three-wheel stances are
-        solved exactly and the one whose lifted wheel does not penetrate and whose centre of
-        mass is lowest is kept (a rigid vehicle rests on three wheels on most uneven ground).
-        ``residual`` still reports the four-wheel least-squares residual.
+    ``'wheel3'``: one-sided contact with the wheel geometry: the rigid vehicle rests on three
+        wheels, in one of the two stances that rock about the diagonal the four-wheel fit
+        leaves floating; the lower one, blended with the other over the band where both are
+        statically stable, so the pose is continuous where the stance flips (``_one_sided``).
+        ``residual`` still reports the four-wheel least-squares residual (to second order).
 
 Speed: evaluating the Fourier model (2N sines and cosines per point) dominates the cost, so the
 fast path tabulates the model once per terrain fit (``terrain_grid``: values, slopes and the
