@@ -105,6 +105,10 @@ class Harness:
         return self.conv.xyz_to_cloud(points, self.cloud_frame,
                                       self.conv.sec_to_stamp(self.now()))
 
+    def far_goal(self):
+        """Return START or GOAL, whichever is farther (>= 3 m): a goal the robot drives to."""
+        return max((START[:2], GOAL), key=lambda g: math.hypot(g[0] - self.x, g[1] - self.y))
+
     def send_goal(self, xy, frame='odom'):
         msg = PoseStamped()
         msg.header.frame_id = frame
@@ -332,23 +336,26 @@ def test_goal_in_the_base_frame_is_relative_to_the_robot(harness):
 @pytest.mark.slow
 def test_a_resent_or_moved_goal_replans_without_stopping(harness):
     h = harness
-    h.send_goal(GOAL)
+    target = h.far_goal()
+    h.send_goal(target)
     assert h.spin(30.0, until=h.moving), h.diags[-1]
     first = len(h.cmds)
     replans = int(h.diags[-1]['replans'])
-    for goal in (GOAL, GOAL, (GOAL[0], GOAL[1] + 0.4), (GOAL[0], GOAL[1] + 0.4)):
+    moved = (target[0], target[1] + 0.4)
+    for goal in (target, target, moved, moved):
         h.send_goal(goal)
         h.spin(1.0)
     commands = [m for _, m in h.cmds[first:]]
     assert len(commands) > 60
     assert not any(m.linear.x == 0.0 and m.angular.z == 0.0 for m in commands)
     assert int(h.diags[-1]['replans']) > replans  # the moved goal was planned to
-    assert h.diags[-1]['goal'] == f'{GOAL[0]:.2f},{GOAL[1] + 0.4:.2f}'
+    assert h.diags[-1]['goal'] == f'{moved[0]:.2f},{moved[1]:.2f}'
 
 
 @pytest.mark.slow
 def test_parameters_change_at_run_time_and_read_only_ones_refuse(harness):
     h = harness
+    h.send_goal(h.far_goal())
     assert h.spin(20.0, until=h.moving), h.diags[-1]
     result, = h.set_parameters(tracking__v_max=0.15)
     assert result.successful, result.reason
@@ -374,7 +381,7 @@ def _silent_after(h, wall):
 def test_stop_topic_and_service_halt_clear_and_go_silent(harness):
     h = harness
     for stop in ('topic', 'service'):
-        h.send_goal(GOAL)
+        h.send_goal(h.far_goal())
         assert h.spin(30.0, until=h.moving), h.diags[-1]
         plans, marker_msgs = len(h.plans), len(h.markers)
         if stop == 'topic':
@@ -397,7 +404,7 @@ def test_stop_topic_and_service_halt_clear_and_go_silent(harness):
 @pytest.mark.slow
 def test_sigterm_stops_the_robot_and_exits_cleanly(harness):
     h = harness
-    h.send_goal(GOAL)
+    h.send_goal(h.far_goal())
     assert h.spin(30.0, until=h.moving), h.diags[-1]
     plans = len(h.plans)
     os.killpg(h.proc.pid, signal.SIGTERM)
