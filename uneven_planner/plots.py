@@ -199,6 +199,21 @@ def plot_variant_summary(rows: list[dict], names: list[str], path: str,
     plt.close(fig)
 
 
+def draw_run(ax, grid: TerrainGrid, report: dict, center: np.ndarray, radius: float) -> None:
+    """Draw a closed-loop run on ``ax``: the terrain, every plan, the executed path, the ends."""
+    draw_terrain(ax, grid, center, radius)
+    for i, plan in enumerate(report['plans']):
+        ax.plot(plan['x'], plan['y'], '-', color='deeppink', lw=0.7, alpha=0.5,
+                label='plans' if i == 0 else None)
+    ex = report['executed']
+    ax.plot(np.asarray(ex['x']), np.asarray(ex['y']), 'k-', lw=2.0, label='executed')
+    ax.plot(*report['start'][:2], 'o', ms=9, mfc='white', mec='k', label='start')
+    ax.plot(*report['goal'], '*', ms=14, mfc='gold', mec='k', label='goal')
+    ax.set_xlim(center[0] - radius, center[0] + radius)
+    ax.set_ylim(center[1] - radius, center[1] + radius)
+    ax.set_aspect('equal')
+
+
 def plot_sim_report(report: dict, grid: TerrainGrid, path: str) -> None:
     """Write a PNG of a closed-loop run: executed and planned paths, roll / pitch / margin."""
     plt = _pyplot()
@@ -211,16 +226,7 @@ def plot_sim_report(report: dict, grid: TerrainGrid, path: str) -> None:
     radius = 0.5 * float(np.max(points.max(axis=0) - points.min(axis=0))) + 2.0
     fig = plt.figure(figsize=(7.5, 10.5))
     top = fig.add_axes([0.1, 0.45, 0.85, 0.5])
-    draw_terrain(top, grid, center, radius)
-    for i, plan in enumerate(report['plans']):
-        top.plot(plan['x'], plan['y'], '-', color='deeppink', lw=0.8, alpha=0.6,
-                 label='planned' if i == 0 else None)
-    top.plot(x, y, 'k-', lw=2.0, label='executed')
-    top.plot(*report['start'][:2], 'o', ms=9, mfc='white', mec='k', label='start')
-    top.plot(*report['goal'], '*', ms=14, mfc='gold', mec='k', label='goal')
-    top.set_xlim(center[0] - radius, center[0] + radius)
-    top.set_ylim(center[1] - radius, center[1] + radius)
-    top.set_aspect('equal')
+    draw_run(top, grid, report, center, radius)
     top.set_xlabel('x (m)')
     top.set_ylabel('y (m)')
     top.legend(loc='upper right', fontsize=7, framealpha=0.85)

@@ -124,7 +124,7 @@ def markdown_table(rows: list[dict], summary: dict) -> str:
 
 def plot_course(report: dict, terrain_path: str, path: str) -> None:
     """Write a course's picture: plans over the terrain, then speed and margin along the run."""
-    from uneven_planner.plots import _pyplot, draw_terrain
+    from uneven_planner.plots import _pyplot, draw_run
     plt = _pyplot()
     grid = load_terrain(terrain_path)
     ex = report['executed']
@@ -135,16 +135,7 @@ def plot_course(report: dict, terrain_path: str, path: str) -> None:
     radius = 0.5 * float(np.ptp(ends, axis=0).max()) + 4.0
     fig = plt.figure(figsize=(7.5, 10.0))
     top = fig.add_axes([0.1, 0.42, 0.85, 0.53])
-    draw_terrain(top, grid, center, radius)
-    for i, plan in enumerate(report['plans']):
-        top.plot(plan['x'], plan['y'], '-', color='deeppink', lw=0.7, alpha=0.5,
-                 label='plans' if i == 0 else None)
-    top.plot(x, y, 'k-', lw=2.0, label='executed')
-    top.plot(*report['start'][:2], 'o', ms=9, mfc='white', mec='k', label='start')
-    top.plot(*report['goal'], '*', ms=14, mfc='gold', mec='k', label='goal')
-    top.set_xlim(center[0] - radius, center[0] + radius)
-    top.set_ylim(center[1] - radius, center[1] + radius)
-    top.set_aspect('equal')
+    draw_run(top, grid, report, center, radius)
     top.legend(loc='upper right', fontsize=7, framealpha=0.85)
     top.set_title(f'{os.path.basename(path)[:-4]}: {report["outcome"]} in '
                   f'{report["time_s"]:.0f} s, {report["mean_speed_mps"]:.2f} m/s mean, '

@@ -7,6 +7,8 @@ from typing import Any
 
 import numpy as np
 
+from uneven_planner.nav.tracking import hermite_sample
+
 
 @dataclass(frozen=True)
 class Reference:
@@ -48,18 +50,9 @@ class Reference:
     def state_at(self, when: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Return position, velocity and acceleration at ``when`` (at rest after the end)."""
         tau = when - self.start_time
-        t = self.t
-        if tau >= t[-1]:
+        if tau >= self.t[-1]:
             return self.pos[-1].copy(), np.zeros(2), np.zeros(2)
-        k = int(np.clip(np.searchsorted(t, tau, side='right') - 1, 0, t.size - 2))
-        h = t[k + 1] - t[k]
-        s = float(np.clip((tau - t[k]) / h, 0.0, 1.0))
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        p, v, a = self.pos, self.vel, self.acc
-        pos = h00 * p[k] + h10 * h * v[k] + h01 * p[k + 1] + h11 * h * v[k + 1]
-        vel = h00 * v[k] + h10 * h * a[k] + h01 * v[k + 1] + h11 * h * a[k + 1]
-        acc = (1.0 - s) * a[k] + s * a[k + 1]
+        pos, vel, acc, _, _ = hermite_sample(self.t, self.pos, self.vel, self.acc, tau)
         return pos, vel, acc
 
     def yaw_at(self, when: float) -> float:

@@ -30,6 +30,24 @@ def _wrap(angle: float) -> float:
     return float((angle + np.pi) % (2.0 * np.pi) - np.pi)
 
 
+def hermite_sample(t: np.ndarray, pos: np.ndarray, vel: np.ndarray, acc: np.ndarray,
+                   tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, float]:
+    """Return position, velocity, acceleration at ``tau`` and the interval (k, s in [0, 1]).
+
+    Cubic Hermite interpolation of samples at times ``t``: position from (p, v), velocity from
+    (v, a); acceleration linear. Clamped to the first and last interval.
+    """
+    k = int(np.clip(np.searchsorted(t, tau, side='right') - 1, 0, t.size - 2))
+    h = t[k + 1] - t[k]
+    s = float(np.clip((tau - t[k]) / h, 0.0, 1.0))
+    h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
+    h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
+    p, v, a = pos, vel, acc
+    position = h00 * p[k] + h10 * h * v[k] + h01 * p[k + 1] + h11 * h * v[k + 1]
+    velocity = h00 * v[k] + h10 * h * a[k] + h01 * v[k + 1] + h11 * h * a[k + 1]
+    return position, velocity, (1.0 - s) * a[k] + s * a[k + 1], k, s
+
+
 class TrackingController:
     """Turn a sampled planar trajectory and odometry into (v, ω) commands within limits."""
 
@@ -128,16 +146,7 @@ class TrackingController:
         Cubic Hermite interpolation: position from (p, ṗ), velocity from (ṗ, p̈); acceleration
         linear. The heading is that of ṗ, or, at rest, of the nearest moving sample.
         """
-        t = self._t
-        k = int(np.clip(np.searchsorted(t, tau, side='right') - 1, 0, t.size - 2))
-        h = t[k + 1] - t[k]
-        s = float(np.clip((tau - t[k]) / h, 0.0, 1.0))
-        h00, h10 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s
-        h01, h11 = -2 * s**3 + 3 * s**2, s**3 - s**2
-        p, v, a = self._pos, self._vel, self._acc
-        pos = h00 * p[k] + h10 * h * v[k] + h01 * p[k + 1] + h11 * h * v[k + 1]
-        vel = h00 * v[k] + h10 * h * a[k] + h01 * v[k + 1] + h11 * h * a[k + 1]
-        acc = (1.0 - s) * a[k] + s * a[k + 1]
+        pos, vel, acc, k, s = hermite_sample(self._t, self._pos, self._vel, self._acc, tau)
         if self._body:
             heading = float((1.0 - s) * self._headings[k] + s * self._headings[k + 1])
         elif np.hypot(vel[0], vel[1]) > _MOVING:
