@@ -214,6 +214,14 @@ def draw_run(ax, grid: TerrainGrid, report: dict, center: np.ndarray, radius: fl
     ax.set_aspect('equal')
 
 
+def draw_margin(ax, t: np.ndarray, executed: dict) -> None:
+    """Draw the executed run's smallest tip-over margin against time on ``ax``."""
+    ax.plot(t, executed['tipover_min_deg'], 'k-', lw=1.2)
+    ax.set_xlabel('t since the goal was sent (s, sim time)')
+    ax.set_ylabel('tip-over margin (deg)')
+    ax.grid(True, alpha=0.3)
+
+
 def plot_sim_report(report: dict, grid: TerrainGrid, path: str) -> None:
     """Write a PNG of a closed-loop run: executed and planned paths, roll / pitch / margin."""
     plt = _pyplot()
@@ -240,10 +248,6 @@ def plot_sim_report(report: dict, grid: TerrainGrid, path: str) -> None:
     angles.set_ylabel('angle (deg)')
     angles.legend(fontsize=7, loc='upper right')
     angles.grid(True, alpha=0.3)
-    tips = fig.add_axes([0.1, 0.06, 0.85, 0.14], sharex=angles)
-    tips.plot(t, ex['tipover_min_deg'], 'k-', lw=1.2)
-    tips.set_xlabel('t since the goal was sent (s, sim time)')
-    tips.set_ylabel('tip-over margin (deg)')
-    tips.grid(True, alpha=0.3)
+    draw_margin(fig.add_axes([0.1, 0.06, 0.85, 0.14], sharex=angles), t, ex)
     fig.savefig(path, dpi=110)
     plt.close(fig)

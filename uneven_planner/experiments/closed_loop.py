@@ -124,7 +124,7 @@ def markdown_table(rows: list[dict], summary: dict) -> str:
 
 def plot_course(report: dict, terrain_path: str, path: str) -> None:
     """Write a course's picture: plans over the terrain, then speed and margin along the run."""
-    from uneven_planner.plots import _pyplot, draw_run
+    from uneven_planner.plots import _pyplot, draw_margin, draw_run
     plt = _pyplot()
     grid = load_terrain(terrain_path)
     ex = report['executed']
@@ -148,10 +148,6 @@ def plot_course(report: dict, terrain_path: str, path: str) -> None:
         speed.plot(since, np.hypot(vx, vy), 'b-', lw=1.0)
     speed.set_ylabel('speed (m/s)')
     speed.grid(True, alpha=0.3)
-    tips = fig.add_axes([0.1, 0.06, 0.85, 0.13], sharex=speed)
-    tips.plot(since, ex['tipover_min_deg'], 'k-', lw=1.2)
-    tips.set_xlabel('t since the goal was sent (s, sim time)')
-    tips.set_ylabel('tip-over margin (deg)')
-    tips.grid(True, alpha=0.3)
+    draw_margin(fig.add_axes([0.1, 0.06, 0.85, 0.13], sharex=speed), since, ex)
     fig.savefig(path, dpi=100)
     plt.close(fig)
