@@ -1,6 +1,11 @@
 # husky_sim_node: the PyBullet stand-in for Gazebo. Every parameter is read-only (set at start).
 # Run: husky_sim_node --ros-args --params-file config/sim.yaml [-p NAME:=VALUE ...]
 # Doubles must be written as doubles (240.0, not 240): ROS 2 parameters are strictly typed.
+# Sensing is as on a real Husky by default: 2-D odometry (z, roll, pitch zero; attitude from
+# the IMU) that drifts (1 % of distance, 0.5 deg of yaw per metre), LiDAR ranges with 2 cm
+# noise and 5 % of the returns dropped. The planner never sees the exact pose: that is only on
+# sim/ground_truth, for the harness. Tests that need the exact pose set the noise to 0.0 and
+# odom_2d false themselves. All noise follows noise_seed, so a run is repeatable.
 husky_sim_node:
   ros__parameters:
     terrain_file: ''                # .npz terrain; empty: the bundled default (hazard, seed 0)
@@ -9,7 +14,7 @@ husky_sim_node:
     real_time_factor: 1.0           # requested sim s per wall s; a slow CPU runs sim time slower
     update_rate_hz: 100.0           # wall-clock loop that steps the physics in chunks
     odom_rate_hz: 50.0              # sim time (odom and sim/ground_truth)
-    odom_2d: false                  # true: odom z, roll, pitch zero, as a real base's 2-D EKF
+    odom_2d: true                   # odom z, roll, pitch zero, as a stock Husky's 2-D EKF
     publish_imu: true               # sensor_msgs/Imu on imu
     imu_rate_hz: 50.0               # sim time
     imu_frame_id: base_link
@@ -30,5 +35,10 @@ husky_sim_node:
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
     tip_roll_limit_deg: 45.0
     tip_pitch_limit_deg: 45.0
+    lidar_range_noise_m: 0.02       # Gaussian noise along each ray, m (VLP-16: +-3 cm)
+    lidar_dropout: 0.05             # fraction of returns dropped at random
+    odom_scale_error: 0.01          # distances read 1 % long or short (wheel radius; sign/seed)
+    odom_yaw_drift_deg_per_m: 0.5   # yaw error per metre driven (skid-steer slip; sign/seed)
+    noise_seed: 0                   # seed of the LiDAR noise and the odometry error signs
     odom_frame_id: odom
     base_frame_id: base_link

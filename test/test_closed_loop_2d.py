@@ -1,6 +1,9 @@
 """Closed loop on 2-D odometry (z, roll, pitch zero, as a real base's localisation publishes).
 
-`uneven-planner sim --odom-2d` as in test_closed_loop.py: the planner takes roll and pitch from
+`uneven-planner sim` (``sim_run.run_sim``) as in test_closed_loop.py, with 2-D odometry that
+does not drift and a LiDAR without noise (config/sim.yaml adds both; the plans are compared
+with the truth place by place, which drifting odometry would shift): the planner takes roll
+and pitch from
 the simulator's IMU and z from its pose model on the fitted terrain. The roll, pitch and static
 tip-over margin of its plans are compared with the sim's exact pose (``sim/ground_truth``)
 where the robot drove over them. Measured on this course (hills seed 4; roll up to 6 deg),
@@ -11,15 +14,12 @@ the goal was reached too, but pitch p95 varied from 2.9 to 9.2 deg over three ru
 the attitude feed each other), too loose a bound for a test: see docs/ros_real_husky_rviz.md.
 """
 
-import json
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 from test_closed_loop import _processes_mentioning
 from uneven_planner.core.terrain_file import save_terrain
 from uneven_planner.nav.run_metrics import executed_tipover_deg
+from uneven_planner.ros.sim_run import run_sim, SimRun
 from uneven_planner.sim.terrains import make_terrain
 
 
@@ -58,16 +58,14 @@ def _plan_attitude_errors_deg(report, radius=0.25):
 def test_two_d_odometry_and_imu_reach_the_goal_with_true_margins(tmp_path):
     terrain = tmp_path / 'closed_loop_2d_hills.npz'
     save_terrain(terrain, make_terrain('hills', seed=4, size=24.0))
-    report_path = tmp_path / 'report.json'
-    proc = subprocess.run(
-        [sys.executable, '-m', 'uneven_planner', 'sim', '--terrain', str(terrain),
-         '--start', '-4.5,0,0', '--goal', '4.5,0.5', '--timeout', '150', '--odom-2d',
-         '--out', str(report_path)],
-        capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    report = json.loads(report_path.read_text())
+    exact_2d = {'odom_2d': True, 'lidar_range_noise_m': 0.0, 'lidar_dropout': 0.0,
+                'odom_scale_error': 0.0, 'odom_yaw_drift_deg_per_m': 0.0}
+    report = run_sim(SimRun(terrain_file=str(terrain), start=(-4.5, 0.0, 0.0), goal=(4.5, 0.5),
+                            timeout_s=150.0, log_dir=str(tmp_path / 'logs'),
+                            sim_overrides=exact_2d))
     assert report['reached'], report['outcome']
     assert not report['tipped'] and report['final_distance_m'] <= 0.5
+    assert report['odom_error_m'] < 1e-3  # the noise-off odometry is the truth
     assert report['attitude_sources'] == ['imu']  # the odometry's zeros were never taken
     assert report['max_abs_roll_deg'] > 4.0  # the sim's truth: a course that is not level
     errors = _plan_attitude_errors_deg(report)

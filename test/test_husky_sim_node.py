@@ -34,6 +34,10 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 STARTUP_S = 40.0  # rclpy + JAX + PyBullet imports and the heightfield, on a busy 2-core box
 CMD_TIMEOUT_S = 0.5
 BASE_LINK_HEIGHT = 0.14493  # base_link above the ground contact plane (husky.urdf)
+# config/sim.yaml senses as a real Husky (2-D drifting odometry, a noisy LiDAR); these tests
+# compare odom and the points with the exact pose, so they switch that off.
+EXACT_SENSING = ('odom_2d:=false', 'lidar_range_noise_m:=0.0', 'lidar_dropout:=0.0',
+                 'odom_scale_error:=0.0', 'odom_yaw_drift_deg_per_m:=0.0')
 
 
 def _gentle_terrain(path):
@@ -154,12 +158,22 @@ def gentle(tmp_path_factory):
     grid = _gentle_terrain(folder / 'gentle.npz')
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv('ROS_DOMAIN_ID', '0')  # restored afterwards; SimProcess picks its own
-        sim = SimProcess(folder / 'sim.log', folder / 'gentle.npz')
+        sim = SimProcess(folder / 'sim.log', folder / 'gentle.npz', *EXACT_SENSING)
         try:
             sim.spin_until(lambda: sim.odom and sim.clouds and sim.status, STARTUP_S)
             yield sim, grid
         finally:
             sim.close()
+
+
+def odom_and_truth(sim):
+    """The latest odom and sim/ground_truth states of one stamp (both published together)."""
+    truth = {(m.header.stamp.sec, m.header.stamp.nanosec): m for m in sim.truth}
+    for msg in reversed(sim.odom):
+        match = truth.get((msg.header.stamp.sec, msg.header.stamp.nanosec))
+        if match is not None:
+            return conversions.odometry_to_state(msg), conversions.odometry_to_state(match)
+    pytest.fail('no odom message has a sim/ground_truth message of the same stamp')
 
 
 def _expected_attitude(grid, x, y, yaw):
@@ -323,6 +337,10 @@ def test_drive_forward_then_stop_after_the_timeout(gentle):
         sim.wait_sim(0.5, 20.0)
         final = conversions.odometry_to_state(sim.odom[-1])
         assert math.hypot(final.x - rest.x, final.y - rest.y) < 0.02
+        # With the noise off, odom after the drive is the ground truth of the same instant.
+        final, exact = odom_and_truth(sim)
+        assert (final.x, final.y, final.z, final.roll, final.pitch, final.yaw) == pytest.approx(
+            (exact.x, exact.y, exact.z, exact.roll, exact.pitch, exact.yaw), abs=1e-6)
     finally:
         sim.node.destroy_publisher(pub)
 
@@ -341,7 +359,7 @@ def test_odom_frame_points_twist_stamped_and_tip_over(tmp_path):
     grid = _tilted_terrain(tmp_path / 'tilted.npz', 6.0)
     with pytest.MonkeyPatch.context() as patch:
         patch.setenv('ROS_DOMAIN_ID', '0')
-        sim = SimProcess(tmp_path / 'sim.log', tmp_path / 'tilted.npz',
+        sim = SimProcess(tmp_path / 'sim.log', tmp_path / 'tilted.npz', *EXACT_SENSING,
                          'points_in_odom_frame:=true', 'twist_stamped:=true',
                          'tip_roll_limit_deg:=4.0', 'lidar_azimuth_steps:=90')
         try:

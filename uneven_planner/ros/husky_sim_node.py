@@ -1,7 +1,9 @@
 """PyBullet stand-in for Gazebo: the Husky on a terrain file, driven by ``cmd_vel``.
 
-Publishes ``odom`` (odom -> base_link: the exact 3-D pose like Gazebo's odometry plugin, or
-with ``odom_2d`` z, roll and pitch zeroed, as a real base's 2-D localisation publishes it), the
+Publishes ``odom`` (odom -> base_link: the wheel odometry's belief, which drifts with
+``odom_scale_error`` and ``odom_yaw_drift_deg_per_m`` from the exact pose it starts at (see
+``sim.odometry_drift``), in 3-D with the exact z, roll and pitch, or with ``odom_2d`` z, roll
+and pitch zeroed, as a real base's 2-D localisation publishes it), the
 exact 3-D pose on ``sim/ground_truth`` either way (like Gazebo's p3d plugin), an IMU on
 ``imu`` (sensor_msgs/Imu in ``imu_frame_id``: orientation, or none with
 ``imu_orientation: false`` as from a raw IMU, body rates and the specific force, gravity
@@ -21,9 +23,12 @@ sim's data should run with ``use_sim_time: true``. A scan is instantaneous (no m
 
 There is no TF (no tf2 in the PyPI ROS wheels): the LiDAR pose in base_link is the
 ``lidar_xyz`` / ``lidar_rpy`` parameters, which a consumer must be configured with too, or
-set ``points_in_odom_frame`` to receive the points already in the odom frame. 2-D odometry
-keeps the exact x, y and yaw (a perfect planar localisation); its twist is the body-frame
-velocity without its z parts (what a wheel-odometry EKF in 2-D mode reports).
+set ``points_in_odom_frame`` to receive the points already in the odom frame. Points in the
+odom frame are placed with the drifted odometry pose (x, y, yaw; the exact z, roll and pitch,
+as an IMU-levelled TF would), as a real robot's TF places them. The LiDAR ranges carry
+``lidar_range_noise_m`` of Gaussian noise and lose ``lidar_dropout`` of the returns. 2-D
+odometry's twist is the body-frame velocity without its z parts (what a wheel-odometry EKF in
+2-D mode reports). All noise is drawn from ``noise_seed``: a run is repeatable.
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ from uneven_planner.ros.conversions import twist_to_vw, xyz_to_cloud
 from uneven_planner.ros.params import ParamSpec
 from uneven_planner.sim.drive import SkidSteerDriver
 from uneven_planner.sim.lidar import DEFAULT_MOUNT, Lidar
+from uneven_planner.sim.odometry_drift import OdometryDrift
 from uneven_planner.sim.terrains import default_terrain_path
 from uneven_planner.sim.world import GRAVITY, HuskyWorld
 
@@ -78,7 +84,7 @@ PARAMETERS = (
     ParamSpec('update_rate_hz', 100.0, 'wall-clock rate of the loop that steps the physics '
               'in chunks and serves cmd_vel between them', 10.0, 1000.0),
     ParamSpec('odom_rate_hz', 50.0, 'odom (and sim/ground_truth) rate, sim time', 1.0, 1000.0),
-    ParamSpec('odom_2d', False, "publish odom with z, roll and pitch zero (as a real base's "
+    ParamSpec('odom_2d', True, "publish odom with z, roll and pitch zero (as a real base's "
               '2-D localisation); sim/ground_truth keeps the 3-D pose'),
     ParamSpec('publish_imu', True, 'publish sensor_msgs/Imu on imu'),
     ParamSpec('imu_rate_hz', 50.0, 'IMU rate, sim time', 1.0, 1000.0),
@@ -110,6 +116,15 @@ PARAMETERS = (
               1.0, 90.0),
     ParamSpec('tip_pitch_limit_deg', 45.0, '|pitch| beyond which the robot counts as tipped',
               1.0, 90.0),
+    ParamSpec('lidar_range_noise_m', 0.02, 'standard deviation of the Gaussian noise on each '
+              'LiDAR range, m', 0.0, 1.0),
+    ParamSpec('lidar_dropout', 0.05, 'fraction of LiDAR returns dropped at random', 0.0, 0.95),
+    ParamSpec('odom_scale_error', 0.01, 'odometry distances and speeds read this fraction '
+              'long or short (sign drawn from noise_seed): a wheel-radius error', 0.0, 0.5),
+    ParamSpec('odom_yaw_drift_deg_per_m', 0.5, 'odometry yaw error gained per metre driven '
+              '(sign drawn from noise_seed): skid-steer slip', 0.0, 20.0),
+    ParamSpec('noise_seed', 0, 'seed of the LiDAR noise and the odometry error signs', 0,
+              2 ** 31 - 1),
     ParamSpec('odom_frame_id', 'odom', 'world frame of odom (header.frame_id)'),
     ParamSpec('base_frame_id', 'base_link', 'robot frame of odom (child_frame_id)'),
 )
@@ -184,7 +199,12 @@ class HuskySimNode(Node):
                 min_elevation_deg=p['lidar_min_elevation_deg'],
                 max_elevation_deg=p['lidar_max_elevation_deg'],
                 min_range=p['lidar_min_range'], max_range=p['lidar_max_range'],
-                mount_xyz=self._lidar_xyz, mount_rpy=lidar_rpy)
+                mount_xyz=self._lidar_xyz, mount_rpy=lidar_rpy,
+                range_noise_m=p['lidar_range_noise_m'], dropout=p['lidar_dropout'],
+                seed=p['noise_seed'])
+            x, y, _, _, _, yaw = self.world.base_link_pose()
+            self.odometry = OdometryDrift((x, y, yaw), p['odom_scale_error'],
+                                          p['odom_yaw_drift_deg_per_m'], p['noise_seed'])
         except ValueError as error:
             self.world.close()
             raise SimConfigError(str(error)) from None
@@ -320,14 +340,17 @@ class HuskySimNode(Node):
         stamp = sec_to_stamp(self.world.time)
         frames = self._p['odom_frame_id'], self._p['base_frame_id']
         body_v, body_w = rotation_t @ linear, rotation_t @ angular
-        truth = make_odometry(stamp, *frames, (x, y, z), (roll, pitch, yaw), body_v, body_w)
-        self._truth_pub.publish(truth)
+        self._truth_pub.publish(make_odometry(stamp, *frames, (x, y, z), (roll, pitch, yaw),
+                                              body_v, body_w))
+        ox, oy, oyaw = self.odometry.update(x, y, yaw)
+        odom_v, odom_w = self.odometry.twist(body_v, body_w)
         if self._p['odom_2d']:
-            self._odom_pub.publish(make_odometry(stamp, *frames, (x, y, 0.0), (0.0, 0.0, yaw),
-                                                 (body_v[0], body_v[1], 0.0),
-                                                 (0.0, 0.0, body_w[2])))
+            self._odom_pub.publish(make_odometry(stamp, *frames, (ox, oy, 0.0), (0.0, 0.0, oyaw),
+                                                 (odom_v[0], odom_v[1], 0.0),
+                                                 (0.0, 0.0, odom_w[2])))
         else:
-            self._odom_pub.publish(truth)
+            self._odom_pub.publish(make_odometry(stamp, *frames, (ox, oy, z), (roll, pitch, oyaw),
+                                                 odom_v, odom_w))
         self._attitude = (roll, pitch)
         self._check_tip(roll, pitch)
 
@@ -353,7 +376,10 @@ class HuskySimNode(Node):
         points = self.lidar.scan(self.world)
         in_odom = None
         if self._p['points_in_odom_frame'] or self._p['publish_points_odom']:
-            origin, rotation = self.lidar.sensor_pose(self.world)
+            # Placed as the robot believes it stands: the odometry pose of this instant.
+            x, y, z, roll, pitch, yaw = self.world.base_link_pose()
+            ox, oy, oyaw = self.odometry.update(x, y, yaw)
+            origin, rotation = self.lidar.sensor_pose_at((ox, oy, z, roll, pitch, oyaw))
             in_odom = points.astype(np.float64) @ rotation.T + origin
         elapsed_ms = 1e3 * (time.perf_counter() - started)
         self._scan_ms.append(elapsed_ms)

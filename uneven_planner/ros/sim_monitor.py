@@ -1,4 +1,11 @@
-"""The watching node of ``uneven-planner sim``: records topics, sends the goal, tracks outcome."""
+"""The watching node of ``uneven-planner sim``: records topics, sends the goal, tracks outcome.
+
+Two poses are kept: the sim's exact one (``sim/ground_truth``) for what happened to the robot
+(the executed track, margins, roll and pitch, path length), and the robot's belief (``odom``,
+which drifts like a real base's wheel odometry) for whether it arrived: the goal is given in the
+odom frame, as a user gives it, and with no localisation the robot can do no better than stop
+where its odometry says the goal is. The report says how far that was from the true goal.
+"""
 
 from __future__ import annotations
 
@@ -63,8 +70,10 @@ class SimMonitor(Node):
         self._rest_since: Optional[float] = None
         self._goal_sent_wall: Optional[float] = None
         self._goal_msg: Optional[PoseStamped] = None
+        self.belief: list[tuple[float, ...]] = []  # t, x, y, yaw, vx, vy from odom
         # The sim's exact pose: odom may be 2-D (z, roll, pitch zero) as on a real base.
         self.create_subscription(Odometry, 'sim/ground_truth', self._on_odom, reliable)
+        self.create_subscription(Odometry, 'odom', self._on_belief, reliable)
         self.create_subscription(Clock, '/clock', self._on_clock, reliable)
         self.create_subscription(DiagnosticArray, 'sim/status', self._on_sim_status, reliable)
         self.create_subscription(DiagnosticArray, 'diagnostics', self._on_diagnostics, reliable)
@@ -111,6 +120,13 @@ class SimMonitor(Node):
         except ValueError:
             return
         self.track.append((s.stamp, s.x, s.y, s.z, s.roll, s.pitch, s.yaw, s.vx, s.vy))
+
+    def _on_belief(self, msg: Odometry) -> None:
+        try:
+            s = odometry_to_state(msg)
+        except ValueError:
+            return
+        self.belief.append((s.stamp, s.x, s.y, s.yaw, s.vx, s.vy))
 
     def _on_sim_status(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
@@ -165,7 +181,7 @@ class SimMonitor(Node):
     # Queries ---------------------------------------------------------------------------
     def ready(self) -> bool:
         """Both nodes are up: the sim publishes odometry, the planner is compiled and active."""
-        return bool(self.track) and self._planner_ready
+        return bool(self.track) and bool(self.belief) and self._planner_ready
 
     def sim_time(self) -> float:
         """Latest sim time seen (clock or odometry)."""
@@ -188,17 +204,36 @@ class SimMonitor(Node):
             self.send_goal(goal)
 
     def at_rest_near(self, goal: tuple[float, float], tolerance: float) -> bool:
-        """The robot has stood still within ``tolerance`` of the goal for REST_HOLD_S."""
-        if not self.track:
+        """By its odometry, the robot has stood within ``tolerance`` of the goal REST_HOLD_S."""
+        if not self.belief:
             return False
-        t, x, y = self.track[-1][:3]
-        vx, vy = self.track[-1][7:9]
+        t, x, y, _, vx, vy = self.belief[-1]
         if math.hypot(x - goal[0], y - goal[1]) <= tolerance and math.hypot(vx, vy) < REST_SPEED:
             if self._rest_since is None:
                 self._rest_since = t
             return t - self._rest_since >= REST_HOLD_S
         self._rest_since = None
         return False
+
+    def final_errors(self, goal: tuple[float, float]) -> dict:
+        """Final distances to ``goal`` (believed and true) and the odometry's error then.
+
+        ``final_distance_m`` is judged in the odom frame (what ``reached`` means),
+        ``true_final_distance_m`` from the exact pose; ``odom_error_m`` and
+        ``odom_yaw_error_deg`` compare the last odometry with the exact pose of the same stamp
+        (the nearest one recorded). NaN where a pose is missing.
+        """
+        nan = float('nan')
+        if not self.belief or not self.track:
+            return {'final_distance_m': nan, 'true_final_distance_m': nan,
+                    'odom_error_m': nan, 'odom_yaw_error_deg': nan}
+        t, x, y, yaw = self.belief[-1][:4]
+        truth = min(self.track[-200:], key=lambda row: abs(row[0] - t))
+        yaw_error = math.atan2(math.sin(yaw - truth[6]), math.cos(yaw - truth[6]))
+        return {'final_distance_m': math.hypot(x - goal[0], y - goal[1]),
+                'true_final_distance_m': math.hypot(truth[1] - goal[0], truth[2] - goal[1]),
+                'odom_error_m': math.hypot(x - truth[1], y - truth[2]),
+                'odom_yaw_error_deg': math.degrees(yaw_error)}
 
     def track_array(self, since: float = -math.inf) -> np.ndarray:
         """(K, 9) t, x, y, z, roll, pitch, yaw, vx, vy from odometry at or after ``since``."""

@@ -13,7 +13,6 @@ child is stopped for sure: SIGINT, a bounded wait, then SIGKILL of its whole pro
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import math
 import os
 from pathlib import Path
 import random
@@ -206,9 +205,6 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
             wall_s: float) -> dict:
     track = monitor.track_array(since=t_goal)
     theta = executed_tipover_deg(track)
-    final = track[-1] if len(track) else None
-    dist = (math.hypot(final[1] - run.goal[0], final[2] - run.goal[1])
-            if final is not None else float('nan'))
     latency = percentiles(monitor.replan_latencies_ms)
     cmd_sim, cmd_wall = monitor.cmd_rates()
     duration = float(track[-1, 0] - t_goal) if len(track) else 0.0
@@ -217,7 +213,7 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
         'reached': outcome == 'reached',
         'tipped': outcome == 'tipped',
         'outcome': outcome,
-        'final_distance_m': dist,
+        **monitor.final_errors(run.goal),
         'time_s': duration,
         'path_length_m': path,
         'mean_speed_mps': path / duration if duration > 0 else 0.0,

@@ -2,7 +2,10 @@
 
 Rays start at the minimum range, so they begin outside the Husky's body, and hits on the
 robot itself are dropped as well. The default 16 x 360 rays (1 degree azimuth steps instead
-of a VLP-16's 0.2 degrees) keep a scan within a 10 Hz budget on one core.
+of a VLP-16's 0.2 degrees) keep a scan within a 10 Hz budget on one core. Optionally the scan
+is what a real sensor returns: Gaussian noise along each ray (a VLP-16 is specified at
++-3 cm) and a fraction of the returns dropped at random; both are off by default here, so the
+class alone gives the exact hits.
 """
 
 from __future__ import annotations
@@ -28,7 +31,8 @@ class Lidar:
                  min_range: float = 0.5, max_range: float = 20.0,
                  mount_xyz: Sequence[float] = DEFAULT_MOUNT,
                  mount_rpy: Sequence[float] = (0.0, 0.0, 0.0),
-                 num_threads: int = 1) -> None:
+                 num_threads: int = 1, range_noise_m: float = 0.0, dropout: float = 0.0,
+                 seed: int = 0) -> None:
         """Set up the ray pattern.
 
         Parameters
@@ -47,6 +51,12 @@ class Lidar:
             sensor orientation in base_link, R = Rz Ry Rx, radians.
         num_threads
             threads PyBullet may use for the ray casts.
+        range_noise_m
+            standard deviation of the Gaussian noise added to each range, metres.
+        dropout
+            fraction of the returns dropped at random, in [0, 1).
+        seed
+            seed of the noise and the dropped returns.
 
         """
         if channels < 1 or azimuth_steps < 1:
@@ -55,6 +65,12 @@ class Lidar:
             raise ValueError(f'need 0 <= min_range < max_range, got {min_range}, {max_range}')
         if len(mount_xyz) != 3 or len(mount_rpy) != 3:
             raise ValueError('mount_xyz and mount_rpy take three numbers each')
+        if range_noise_m < 0.0 or not 0.0 <= dropout < 1.0:
+            raise ValueError(f'need range_noise_m >= 0 and 0 <= dropout < 1, got '
+                             f'{range_noise_m}, {dropout}')
+        self.range_noise_m = float(range_noise_m)
+        self.dropout = float(dropout)
+        self._rng = np.random.default_rng([int(seed), 0])
         self.min_range = float(min_range)
         self.max_range = float(max_range)
         self.mount_xyz = np.asarray(mount_xyz, dtype=np.float64)
@@ -77,12 +93,19 @@ class Lidar:
 
     def sensor_pose(self, world: HuskyWorld) -> tuple[np.ndarray, np.ndarray]:
         """(origin (3,), rotation (3, 3) sensor-to-world) of the sensor in the world."""
-        x, y, z, roll, pitch, yaw = world.base_link_pose()
+        return self.sensor_pose_at(world.base_link_pose())
+
+    def sensor_pose_at(self, base_pose: Sequence[float]) -> tuple[np.ndarray, np.ndarray]:
+        """(origin, rotation sensor-to-frame) for base_link at (x, y, z, roll, pitch, yaw)."""
+        x, y, z, roll, pitch, yaw = (float(v) for v in base_pose)
         body = rotation_matrix(roll, pitch, yaw)
         return np.array([x, y, z]) + body @ self.mount_xyz, body @ self.mount_rotation
 
     def scan(self, world: HuskyWorld) -> np.ndarray:
         """Cast every ray once; return the hits as (M, 3) float32 points in the sensor frame.
+
+        With ``range_noise_m`` or ``dropout`` the returns are what the sensor reports: each
+        range perturbed along its ray (never below zero), a random ``dropout`` fraction gone.
 
         Each ray is cast only over the part of [min_range, max_range] inside the heights
         spanned by the world's bodies (but the Husky): nothing outside them can be hit, so
@@ -108,6 +131,12 @@ class Lidar:
         hit = np.isfinite(fractions)
         rays = cast[hit]
         ranges = near[rays] + fractions[hit] * (far[rays] - near[rays])
+        if self.dropout > 0.0:
+            kept = self._rng.random(rays.size) >= self.dropout
+            rays, ranges = rays[kept], ranges[kept]
+        if self.range_noise_m > 0.0:
+            ranges = np.maximum(ranges + self._rng.normal(0.0, self.range_noise_m, rays.size),
+                                0.0)
         return (self.directions[rays] * ranges[:, None]).astype(np.float32)
 
     def _span(self, dir_z: np.ndarray, origin_z: float,
