@@ -6,6 +6,12 @@
 # noise and 5 % of the returns dropped. The planner never sees the exact pose: that is only on
 # sim/ground_truth, for the harness. Tests that need the exact pose set the noise to 0.0 and
 # odom_2d false themselves. All noise follows noise_seed, so a run is repeatable.
+# Measured (uneven-planner demo, 2 busy cores, one run each): reached in both; with this
+# sensing 36 s, 17.4 m driven, odom 0.77 m / 8.7 deg off the truth at the end, so the robot
+# stopped 0.10 m from the goal by its odometry and 0.68 m from it in truth; with exact 3-D
+# odometry and no LiDAR noise 28 s, 14.3 m, 0.07 m. The planner copes with 2-D odometry
+# (attitude from the IMU) and the noise; what remains is the drift, which only localisation
+# would remove.
 husky_sim_node:
   ros__parameters:
     terrain_file: ''                # .npz terrain; empty: the bundled default (hazard, seed 0)
