@@ -8,10 +8,11 @@
 # odom_2d false themselves. All noise follows noise_seed, so a run is repeatable.
 # Measured (uneven-planner demo, 2 busy cores, one run each): reached in both; with this
 # sensing 36 s, 17.4 m driven, odom 0.77 m / 8.7 deg off the truth at the end, so the robot
-# stopped 0.10 m from the goal by its odometry and 0.68 m from it in truth; with exact 3-D
-# odometry and no LiDAR noise 28 s, 14.3 m, 0.07 m. The planner copes with 2-D odometry
-# (attitude from the IMU) and the noise; what remains is the drift, which only localisation
-# would remove.
+# stopped 0.10 m from the goal by its odometry and 0.68 m from it in truth, min tip-over
+# margin 18.9 deg; exact 2-D odometry (attitude from the IMU), no noise: 23 s, 12.9 m, 0.08 m,
+# 27.9 deg; exact 3-D odometry, no noise: 28 s, 14.3 m, 0.07 m, 24.8 deg. 2-D odometry costs
+# nothing, so it is on; the drift costs the true arrival and, as the map is built with the
+# drifting pose, some margin (one run each: indicative, not a distribution).
 husky_sim_node:
   ros__parameters:
     terrain_file: ''                # .npz terrain; empty: the bundled default (hazard, seed 0)
