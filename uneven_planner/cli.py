@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import shlex
 import sys
 from typing import Callable, Sequence
 
@@ -169,8 +170,16 @@ def _cmd_bench(args: argparse.Namespace) -> None:
 
 def _cmd_experiment(args: argparse.Namespace) -> None:
     from uneven_planner.experiments.runner import run_experiment
+    campaign = None
+    if args.name == 'closed-loop':
+        campaign = {'variants': tuple(v.strip() for v in args.variants.split(',') if v.strip()),
+                    'sensing': args.sensing, 'jobs': args.jobs, 'timeout_s': args.timeout,
+                    'domain_base': args.domain_base,
+                    'command': 'uneven-planner ' + shlex.join(sys.argv[1:])}
+        if not args.timeout > 0:
+            raise UserError('--timeout must be positive')
     summary = run_experiment(args.name, args.out, samples=args.samples, pairs=args.pairs,
-                             seed=args.seed)
+                             seed=args.seed, campaign=campaign)
     print(summary)
 
 
@@ -231,6 +240,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of every sub-command (also used to document the CLI)."""
     from uneven_planner.core.pose import DEFAULT_MODEL, MODELS
     from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, TERRAIN_MODELS
+    from uneven_planner.experiments.closed_loop import VARIANTS
     from uneven_planner.sim.terrains import KINDS
     parser = _Parser(prog='uneven-planner',
                      description='Stable trajectories on uneven terrain for a Husky: pose '
@@ -305,10 +315,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', default='results/experiments', metavar='DIR')
     p.add_argument('--samples', type=int, default=50,
                    help='pose, pose-rough: settled poses per terrain')
-    p.add_argument('--pairs', type=int, default=4,
-                   help='stability/cem/plan-fidelity: pairs per terrain; closed-loop: '
-                        'courses (10-30 m)')
+    p.add_argument('--pairs', type=int, default=None,
+                   help='stability/cem/plan-fidelity: pairs per terrain (4); closed-loop: '
+                        'courses of 10-28 m (24)')
     p.add_argument('--seed', type=int, default=0)
+    p.add_argument('--variants', default=','.join(VARIANTS),
+                   help='closed-loop: comma list of %s (default all)' % ', '.join(VARIANTS))
+    p.add_argument('--sensing', choices=('on', 'off', 'both'), default='both',
+                   help="closed-loop: the sim's sensing noise; both (default): on for every "
+                        'variant, plus planner once more without noise')
+    p.add_argument('--jobs', type=int, default=1,
+                   help='closed-loop: runs side by side, each in its own process (1)')
+    p.add_argument('--timeout', type=float, default=120.0, metavar='S',
+                   help='closed-loop: sim seconds a run may take after its goal (120)')
+    p.add_argument('--domain-base', type=int, default=60,
+                   help='closed-loop: ROS_DOMAIN_ID of job slot 0; slot k uses base + k (60)')
     p.set_defaults(func=_cmd_experiment)
 
     p = sub.add_parser('soak', help='load planner_node with full-size clouds: memory growth, '

@@ -1,125 +1,462 @@
-"""Closed-loop campaign (``experiment closed-loop``): ``sim`` runs over courses of 10-30 m.
+"""Closed-loop campaign (``experiment closed-loop``, issue 11): courses x variants in the sim.
 
-Course i runs on a generated terrain of kind ``KINDS[i % 5]`` (the smooth kinds: hills,
-ditch, ridge, slope, hazard), seed i // 5, 40 m across, from a start to a goal
-``course_length(i)`` metres apart (10 to 30 m: several patches) along a seeded direction
-through the middle, the robot facing the goal. Each run's report is written to
-``OUT/courses/NAME.json`` with its picture (plans over the terrain, speed and margins along
-the run) as ``NAME.png``; a report already there is reused, so an interrupted campaign
-resumes where it stopped. The summary gives the issue's figures: goals reached, tipped, mean
-speed, replans per second and the pooled replan latency.
+Course i runs on a generated 40 m terrain of kind ``CAMPAIGN_KINDS[i % 9]`` (the rough kinds,
+then the smooth ones), seed ``1 + i // 9`` (seed 0 tunes the planner, so the campaign never
+uses it), from a start to a goal ``course_length(i)`` metres apart (10 to 28 m) along a seeded
+direction through the middle, the robot facing the goal. Each course is run with every
+variant (``VARIANTS``: the planner, the planner without the stability cost, the paper's models,
+the costmap baseline), with the sim's sensing noise on (``noise_seed`` = course index) and/or
+off. A run's report goes to ``OUT/runs/KEY.json`` with its picture ``KEY.png`` as soon as it
+ends; a report already there is reused, so a stopped campaign resumes. Runs go side by side
+in ``jobs`` worker processes, each on its own ROS domain (``domain_base`` + its slot).
 """
 
 from __future__ import annotations
 
+from concurrent.futures import as_completed, ProcessPoolExecutor
+from dataclasses import dataclass
 import json
 import math
+import multiprocessing
 import os
+import sys
+import time
+from typing import Callable, IO, Optional
 
 import numpy as np
 
 from uneven_planner.core.terrain_file import load_terrain, save_terrain
+from uneven_planner.errors import UserError
 from uneven_planner.nav.stats import percentiles
-from uneven_planner.ros.sim_run import run_sim, SimRun
-from uneven_planner.sim.terrains import KINDS, make_terrain
+from uneven_planner.sim.terrains import make_terrain, ROUGH_KINDS, SMOOTH_KINDS
 
 TERRAIN_SIZE = 40.0
-ROW_KEYS = ('outcome', 'reached', 'tipped', 'final_distance_m', 'time_s', 'path_length_m',
-            'mean_speed_mps', 'replans', 'replans_per_s', 'min_tipover_angle_deg',
-            'max_abs_roll_deg', 'max_abs_pitch_deg', 'replan_latency_ms', 'cmd_vel_rate_hz',
-            'replan_latencies_ms', 'straight_m')
+CAMPAIGN_KINDS = ROUGH_KINDS + SMOOTH_KINDS
+COURSE_LENGTHS = (10.0, 15.0, 20.0, 12.0, 18.0, 28.0)
+DEFAULT_COURSES = 24
+DOMAIN_BASE = 60
+# name -> (driving node, use_stability, planner parameter overrides)
+VARIANTS = {
+    'planner': ('planner', True, {}),
+    'no_cs': ('planner', False, {}),
+    'paper': ('planner', True, {'terrain_model': 'fourier', 'num_frequencies': 100,
+                                'pose_model': 'paper'}),
+    'baseline': ('baseline', True, {}),
+}
+SENSING = ('on', 'off', 'both')
+# The sim's sensing noise (husky_sim_node parameters), all zero for a run without noise.
+NOISE_OFF = {'lidar_range_noise_m': 0.0, 'lidar_dropout': 0.0, 'odom_scale_error': 0.0,
+             'odom_yaw_drift_deg_per_m': 0.0, 'noise_seed': 0}
+ROW_KEYS = ('outcome', 'reached', 'tipped', 'time_s', 'mean_speed_mps', 'path_length_m',
+            'min_tipover_angle_deg', 'max_abs_roll_deg', 'max_abs_pitch_deg', 'replans_per_s',
+            'final_distance_m', 'true_final_distance_m', 'odom_error_m', 'planner_message',
+            'wall_time_s', 'startup_s', 'run_wall_s')
+_DOMAIN: Optional[int] = None  # a pool worker's ROS domain, set by _pool_init
+
+
+@dataclass(frozen=True)
+class Course:
+    """A start and a goal on a generated terrain."""
+
+    index: int
+    kind: str
+    seed: int
+    start: tuple[float, float, float]
+    goal: tuple[float, float]
+
+    @property
+    def name(self) -> str:
+        """``NN_kind_seed``, the course's name in file names and tables."""
+        return f'{self.index:02d}_{self.kind}_{self.seed}'
+
+    @property
+    def straight_m(self) -> float:
+        """The straight-line distance from the start to the goal."""
+        return math.hypot(self.goal[0] - self.start[0], self.goal[1] - self.start[1])
+
+
+@dataclass(frozen=True)
+class Job:
+    """One run of the campaign: a course, a variant, with or without sensing noise."""
+
+    course: Course
+    variant: str
+    sensing: bool
+
+    @property
+    def key(self) -> str:
+        """``course__variant[__nonoise]``, the run's file name."""
+        return f'{self.course.name}__{self.variant}' + ('' if self.sensing else '__nonoise')
+
+    @property
+    def label(self) -> str:
+        """The variant as the summary groups it (``planner/nonoise`` without noise)."""
+        return self.variant + ('' if self.sensing else '/nonoise')
 
 
 def course_length(index: int) -> float:
-    """Return the start-goal distance of course ``index``: 10, 20, 30, 15, 25 m, repeated."""
-    return (10.0, 20.0, 30.0, 15.0, 25.0)[index % 5]
+    """Return the start-goal distance of course ``index``: 10, 15, 20, 12, 18, 28 m repeated."""
+    return COURSE_LENGTHS[index % len(COURSE_LENGTHS)]
 
 
-def course(index: int) -> tuple[str, int, tuple[float, float, float], tuple[float, float]]:
-    """Return (kind, seed, start x, y, yaw, goal x, y) of course ``index``."""
-    kind, seed = KINDS[index % len(KINDS)], index // len(KINDS)
-    rng = np.random.default_rng([index, 9])
-    angle = float(rng.uniform(-math.pi, math.pi))
-    half = 0.5 * course_length(index)
-    direction = np.array([math.cos(angle), math.sin(angle)])
-    # Keep both ends 2.5 m inside the terrain: clip the course along its direction.
-    limit = 0.5 * TERRAIN_SIZE - 2.5
-    half = min(half, limit / max(abs(direction[0]), abs(direction[1])))
-    start, goal = -half * direction, half * direction
-    return kind, seed, (float(start[0]), float(start[1]), angle), (float(goal[0]),
-                                                                   float(goal[1]))
+def course(index: int) -> Course:
+    """Return course ``index``: its kind, seed, start (x, y, yaw) and goal (x, y)."""
+    kind = CAMPAIGN_KINDS[index % len(CAMPAIGN_KINDS)]
+    seed = 1 + index // len(CAMPAIGN_KINDS)
+    angle = float(np.random.default_rng([index, 9]).uniform(-math.pi, math.pi))
+    half = 0.5 * course_length(index)  # at most 14 m: both ends >= 6 m inside the 40 m terrain
+    dx, dy = half * math.cos(angle), half * math.sin(angle)
+    return Course(index, kind, seed, (-dx, -dy, angle), (dx, dy))
 
 
-def run_campaign(out_dir: str, courses: int = 5, timeout_s: float = 120.0) -> dict:
-    """Run (or resume) ``courses`` courses; returns the rows, the summary and a table."""
-    folder = os.path.join(out_dir, 'courses')
-    os.makedirs(folder, exist_ok=True)
-    rows = []
+def campaign_jobs(courses: int, variants: tuple[str, ...], sensing: str) -> list[Job]:
+    """The runs in order, course by course; ``both``: noise on, plus ``planner`` without."""
+    if courses < 1:
+        raise UserError('--pairs (courses) must be at least 1')
+    unknown = [v for v in variants if v not in VARIANTS]
+    if unknown or not variants:
+        raise UserError(f'unknown variant(s) {", ".join(unknown) or "(none given)"}; '
+                        f'choose from {", ".join(VARIANTS)}')
+    if sensing not in SENSING:
+        raise UserError(f'--sensing must be one of {", ".join(SENSING)}, not {sensing!r}')
+    jobs = []
     for index in range(courses):
-        kind, seed, start, goal = course(index)
-        name = f'{index:02d}_{kind}_{seed}'
-        report_path = os.path.join(folder, name + '.json')
-        terrain_path = os.path.join(folder, f'{kind}_{seed}.npz')
-        if not os.path.exists(terrain_path):
-            save_terrain(terrain_path, make_terrain(kind, seed, size=TERRAIN_SIZE))
-        if os.path.exists(report_path):
-            with open(report_path, encoding='utf-8') as handle:
-                report = json.load(handle)
+        c = course(index)
+        jobs += [Job(c, v, sensing != 'off') for v in variants]
+        if sensing == 'both' and 'planner' in variants:
+            jobs.append(Job(c, 'planner', False))
+    return jobs
+
+
+def sim_run_for(job: Job, terrain_path: str, timeout_s: float, log_dir: str,
+                domain_id: int):
+    """The ``SimRun`` of ``job`` on ROS domain ``domain_id``."""
+    from uneven_planner.ros.sim_run import SimRun
+    planner, use_stability, overrides = VARIANTS[job.variant]
+    noise = {'noise_seed': job.course.index} if job.sensing else NOISE_OFF
+    return SimRun(terrain_file=terrain_path, start=job.course.start, goal=job.course.goal,
+                  timeout_s=timeout_s, use_stability=use_stability,
+                  planner_overrides=dict(overrides), sim_overrides=dict(noise),
+                  log_dir=log_dir, planner=planner, ros_domain_id=domain_id)
+
+
+def run_job(job: Job, out_dir: str, timeout_s: float, domain_id: int) -> dict:
+    """Run one job in the sim (this process) and return its report."""
+    from uneven_planner.ros.sim_run import run_sim
+    return run_sim(sim_run_for(job, _terrain_path(out_dir, job.course), timeout_s,
+                               os.path.join(out_dir, 'logs', job.key), domain_id))
+
+
+Runner = Callable[[Job, str, float, int], dict]
+
+
+def _terrain_path(out_dir: str, c: Course) -> str:
+    return os.path.join(out_dir, 'terrains', f'{c.kind}_{c.seed}.npz')
+
+
+def _report_path(out_dir: str, job: Job) -> str:
+    return os.path.join(out_dir, 'runs', job.key + '.json')
+
+
+def execute(job: Job, out_dir: str, timeout_s: float, domain_id: int,
+            runner: Runner = run_job) -> tuple[dict, float]:
+    """Run ``job`` and write its report and picture; returns (row, wall seconds).
+
+    A run that raises (the nodes did not come up, say) gives a row with outcome ``error`` and
+    writes no report, so that a resumed campaign tries it again.
+    """
+    wall0 = time.monotonic()
+    try:
+        report = runner(job, out_dir, timeout_s, domain_id)
+    except (UserError, OSError, RuntimeError) as exc:
+        return row_of(job, {'outcome': 'error', 'planner_message': str(exc)}), \
+            time.monotonic() - wall0
+    report['straight_m'] = job.course.straight_m
+    report['run_wall_s'] = time.monotonic() - wall0
+    with open(_report_path(out_dir, job), 'w', encoding='utf-8') as handle:
+        json.dump(report, handle, allow_nan=False)
+    if report.get('executed', {}).get('t'):
+        plot_course(report, _terrain_path(out_dir, job.course),
+                    os.path.join(out_dir, 'runs', job.key + '.png'))
+    return row_of(job, report), report['run_wall_s']
+
+
+def row_of(job: Job, report: dict) -> dict:
+    """The campaign's row of one run's report."""
+    row = {'key': job.key, 'course': job.course.name, 'kind': job.course.kind,
+           'seed': job.course.seed, 'variant': job.variant, 'label': job.label,
+           'sensing': 'on' if job.sensing else 'off', 'straight_m': job.course.straight_m,
+           'picture': f'runs/{job.key}.png'}
+    row.update({k: report.get(k) for k in ROW_KEYS})
+    row['reached'] = bool(row['reached'])
+    row['tipped'] = bool(row['tipped'])
+    latency = report.get('replan_latency_ms') or {}
+    row['replan_latency_p50_ms'] = latency.get('p50')
+    row['replan_latency_p95_ms'] = latency.get('p95')
+    row['replan_latencies_ms'] = list(report.get('replan_latencies_ms', []))
+    return row
+
+
+def _pool_init(domains) -> None:
+    global _DOMAIN
+    _DOMAIN = domains.get()
+
+
+def _pool_execute(job: Job, out_dir: str, timeout_s: float, runner: Runner):
+    return execute(job, out_dir, timeout_s, _DOMAIN, runner)
+
+
+def _duration(seconds: float) -> str:
+    minutes = int(round(seconds / 60.0))
+    if seconds < 60.0:
+        return f'{seconds:.0f} s'
+    return f'{minutes // 60} h {minutes % 60} min' if minutes >= 60 else f'{minutes} min'
+
+
+def progress_line(done: int, total: int, row: dict, wall_s: Optional[float],
+                  left_s: Optional[float]) -> str:
+    """One line per finished run: outcome, sim and wall time, estimated time left."""
+    head = f'[{done}/{total}] {row["course"]} {row["label"]}: {row["outcome"]}'
+    if wall_s is None:
+        return head + ' (reused)'
+    sim = f'{row["time_s"]:.1f} s sim, ' if row.get('time_s') is not None else ''
+    left = 'done' if done == total else (f'~{_duration(left_s)} left' if left_s is not None
+                                         else 'time left unknown')
+    return f'{head} {sim}{wall_s:.0f} s wall; {left}'
+
+
+def run_campaign(out_dir: str, courses: int = DEFAULT_COURSES,
+                 variants: tuple[str, ...] = tuple(VARIANTS), sensing: str = 'both',
+                 jobs: int = 1, timeout_s: float = 120.0, domain_base: int = DOMAIN_BASE,
+                 runner: Runner = run_job, stream: IO[str] = sys.stdout,
+                 command: str = '') -> dict:
+    """Run (or resume) the campaign; returns rows, summaries, tables (and writes the files)."""
+    plan = campaign_jobs(courses, variants, sensing)
+    if jobs < 1:
+        raise UserError('--jobs must be at least 1')
+    if not 0 <= domain_base <= 232 - jobs:
+        raise UserError(f'ROS domains {domain_base}..{domain_base + jobs - 1} are not all '
+                        'in 0..232')
+    for sub in ('runs', 'terrains', 'logs'):
+        os.makedirs(os.path.join(out_dir, sub), exist_ok=True)
+    for c in {job.course for job in plan}:
+        if not os.path.exists(_terrain_path(out_dir, c)):
+            save_terrain(_terrain_path(out_dir, c), make_terrain(c.kind, c.seed,
+                                                                 size=TERRAIN_SIZE))
+    rows: dict[str, dict] = {}
+    todo = []
+    for job in plan:
+        if os.path.exists(_report_path(out_dir, job)):
+            with open(_report_path(out_dir, job), encoding='utf-8') as handle:
+                rows[job.key] = row_of(job, json.load(handle))
+            print(progress_line(len(rows), len(plan), rows[job.key], None, None), file=stream,
+                  flush=True)
         else:
-            report = run_sim(SimRun(terrain_file=terrain_path, start=start, goal=goal,
-                                    timeout_s=timeout_s,
-                                    log_dir=os.path.join(out_dir, 'logs', name)))
-            report['straight_m'] = float(np.hypot(goal[0] - start[0], goal[1] - start[1]))
-            with open(report_path, 'w', encoding='utf-8') as handle:
-                json.dump(report, handle, allow_nan=False)
-            plot_course(report, terrain_path, os.path.join(folder, name + '.png'))
-        row = {'course': name, 'terrain': f'{kind} seed {seed}'}
-        row.update({k: report.get(k) for k in ROW_KEYS})
-        rows.append(row)
-    summary = summarize(rows)
-    return {'rows': rows, 'summary': summary, 'table': markdown_table(rows, summary)}
+            todo.append(job)
+    start = time.monotonic()
+
+    def finished(job: Job, row: dict, wall_s: float) -> None:
+        rows[job.key] = row
+        ran = len(rows) - (len(plan) - len(todo))
+        left = (time.monotonic() - start) / ran * (len(plan) - len(rows))
+        print(progress_line(len(rows), len(plan), row, wall_s, left), file=stream, flush=True)
+
+    if jobs == 1:
+        for job in todo:
+            finished(job, *execute(job, out_dir, timeout_s, domain_base, runner))
+    elif todo:
+        context = multiprocessing.get_context('spawn')
+        domains = context.Queue()
+        for slot in range(jobs):
+            domains.put(domain_base + slot)
+        with ProcessPoolExecutor(jobs, mp_context=context, initializer=_pool_init,
+                                 initargs=(domains,)) as pool:
+            futures = {pool.submit(_pool_execute, job, out_dir, timeout_s, runner): job
+                       for job in todo}
+            for future in as_completed(futures):
+                finished(futures[future], *future.result())
+    ordered = [rows[job.key] for job in plan]
+    return write_results(out_dir, ordered, command)
+
+
+def labels_of(rows: list[dict]) -> list[str]:
+    """The variants (labels) in the order they first appear."""
+    return list(dict.fromkeys(r['label'] for r in rows))
+
+
+def _mean(values) -> Optional[float]:
+    values = [v for v in values if v is not None]
+    return float(np.mean(values)) if values else None
 
 
 def summarize(rows: list[dict]) -> dict:
-    """Return the campaign's figures: counts, worst speed / rate, pooled latency."""
-    pooled = percentiles(ms for row in rows for ms in row['replan_latencies_ms'])
-    return {
-        'courses': len(rows),
-        'reached': sum(bool(r['reached']) for r in rows),
-        'tipped': sum(bool(r['tipped']) for r in rows),
-        'min_mean_speed_mps': min((r['mean_speed_mps'] for r in rows), default=None),
-        'min_replans_per_s': min((r['replans_per_s'] for r in rows), default=None),
-        'max_path_ratio': max((r['path_length_m'] / r['straight_m'] for r in rows
-                               if r['straight_m']), default=None),
-        'replan_latency_ms': pooled,
-    }
+    """Per variant: goals reached, success rate, tipped, worst-case margins, speed, latency.
 
-
-def markdown_table(rows: list[dict], summary: dict) -> str:
-    """The campaign as a Markdown table, one line per course, then the summary."""
-    lines = ['| course | terrain | straight (m) | outcome | time (s) | path (m) | mean speed '
-             '(m/s) | replans/s | worst tip-over (deg) | replan p95 (ms) |',
-             '|---|---|---|---|---|---|---|---|---|---|']
-
-    def num(value, digits=1):
-        return 'n/a' if value is None else f'{value:.{digits}f}'
-
+    ``mean_min_tipover_common_deg`` averages the worst-case margin over the courses every
+    variant completed (reached), the fair comparison; ``mean_min_tipover_deg`` over all runs.
+    """
+    labels = labels_of(rows)
+    by_course: dict[str, dict] = {}
     for r in rows:
-        lines.append(
-            f'| {r["course"]} | {r["terrain"]} | {num(r["straight_m"])} | {r["outcome"]} | '
-            f'{num(r["time_s"])} | {num(r["path_length_m"])} | {num(r["mean_speed_mps"], 2)} | '
-            f'{num(r["replans_per_s"], 2)} | {num(r["min_tipover_angle_deg"])} | '
-            f'{num(r["replan_latency_ms"]["p95"], 0)} |')
-    lat = summary['replan_latency_ms']
-    lines.append('')
-    lines.append(f'{summary["reached"]} of {summary["courses"]} goals reached, '
-                 f'{summary["tipped"]} tipped; slowest mean speed '
-                 f'{num(summary["min_mean_speed_mps"], 2)} m/s, fewest replans '
-                 f'{num(summary["min_replans_per_s"], 2)}/s, longest path '
-                 f'{num(summary["max_path_ratio"], 2)}x the straight line; all replans: '
-                 f'latency p50 {num(lat["p50"], 0)} ms, p95 {num(lat["p95"], 0)} ms, max '
-                 f'{num(lat["max"], 0)} ms.')
-    return '\n'.join(lines)
+        by_course.setdefault(r['course'], {})[r['label']] = r
+    common = {c for c, runs in by_course.items()
+              if all(lab in runs and runs[lab]['reached'] for lab in labels)}
+    summary = {}
+    for lab in labels:
+        mine = [r for r in rows if r['label'] == lab]
+        reached = sum(r['reached'] for r in mine)
+        summary[lab] = {
+            'runs': len(mine),
+            'reached': reached,
+            'success_rate': reached / len(mine),
+            'tipped': sum(r['tipped'] for r in mine),
+            'errors': sum(r['outcome'] == 'error' for r in mine),
+            'mean_min_tipover_deg': _mean(r['min_tipover_angle_deg'] for r in mine),
+            'mean_min_tipover_common_deg': _mean(r['min_tipover_angle_deg'] for r in mine
+                                                 if r['course'] in common),
+            'common_courses': len(common),
+            'mean_speed_mps': _mean(r['mean_speed_mps'] for r in mine),
+            'replan_latency_ms': percentiles(ms for r in mine for ms in r['replan_latencies_ms']),
+        }
+    return summary
+
+
+def kind_table(rows: list[dict]) -> dict:
+    """Per terrain kind and variant: runs, goals reached, tipped, mean worst-case margin."""
+    table: dict[str, dict] = {}
+    for kind in dict.fromkeys(r['kind'] for r in rows):
+        table[kind] = {}
+        for lab in labels_of(rows):
+            mine = [r for r in rows if r['kind'] == kind and r['label'] == lab]
+            if mine:
+                table[kind][lab] = {
+                    'runs': len(mine), 'reached': sum(r['reached'] for r in mine),
+                    'tipped': sum(r['tipped'] for r in mine),
+                    'mean_min_tipover_deg': _mean(r['min_tipover_angle_deg'] for r in mine)}
+    return table
+
+
+def _num(value, digits: int = 1) -> str:
+    return 'n/a' if value is None else f'{value:.{digits}f}'
+
+
+def markdown(rows: list[dict], summary: dict, kinds: dict, command: str = '') -> str:
+    """The campaign report: totals per variant, per kind and variant, every failure."""
+    lines = ['# Closed-loop campaign', '']
+    if command:
+        lines += ['Command:', '', f'    {command}', '']
+    courses = len({r['course'] for r in rows})
+    lines += [f'{courses} courses, {len(rows)} runs.', '', '## Per variant', '',
+              '| variant | reached / runs | success | tipped | mean worst margin, all runs '
+              '(deg) | same, courses all reached (deg) | mean speed (m/s) | replan p50 / p95 '
+              '(ms) |', '|---|---|---|---|---|---|---|---|']
+    for lab, s in summary.items():
+        lat = s['replan_latency_ms']
+        lines.append(f'| {lab} | {s["reached"]} / {s["runs"]} | {100 * s["success_rate"]:.0f} % '
+                     f'| {s["tipped"]} | {_num(s["mean_min_tipover_deg"])} | '
+                     f'{_num(s["mean_min_tipover_common_deg"])} ({s["common_courses"]}) | '
+                     f'{_num(s["mean_speed_mps"], 2)} | {_num(lat["p50"], 0)} / '
+                     f'{_num(lat["p95"], 0)} |')
+    labels = list(summary)
+    lines += ['', '## Per terrain kind (reached / runs, mean worst margin in deg)', '',
+              '| kind | ' + ' | '.join(labels) + ' |', '|---|' + '---|' * len(labels)]
+    for kind, cells in kinds.items():
+        lines.append(f'| {kind} | ' + ' | '.join(
+            f'{cells[lab]["reached"]} / {cells[lab]["runs"]}, '
+            f'{_num(cells[lab]["mean_min_tipover_deg"])}' if lab in cells else '-'
+            for lab in labels) + ' |')
+    failures = [r for r in rows if not r['reached']]
+    lines += ['', f'## Failures ({len(failures)})', '']
+    for r in failures:
+        message = (r.get('planner_message') or '').replace('\n', ' ').replace('|', '/')
+        lines.append(f'- {r["course"]} {r["label"]}: **{r["outcome"]}**'
+                     + (f' ({message})' if message else '')
+                     + ('' if r['outcome'] == 'error' else f' [picture]({r["picture"]})'))
+    if not failures:
+        lines.append('None.')
+    return '\n'.join(lines) + '\n'
+
+
+def write_results(out_dir: str, rows: list[dict], command: str = '') -> dict:
+    """Write closed_loop.json, closed_loop.md, kind_*.png and margins.png; returns the json."""
+    summary = summarize(rows)
+    kinds = kind_table(rows)
+    text = markdown(rows, summary, kinds, command)
+    payload = {'command': command, 'rows': rows, 'summary': summary, 'by_kind': kinds,
+               'table': text}
+    with open(os.path.join(out_dir, 'closed_loop.json'), 'w', encoding='utf-8') as handle:
+        json.dump(payload, handle, indent=1, allow_nan=False)
+    with open(os.path.join(out_dir, 'closed_loop.md'), 'w', encoding='utf-8') as handle:
+        handle.write(text)
+    plot_margins(rows, os.path.join(out_dir, 'margins.png'))
+    for kind in kinds:
+        first = min((r for r in rows if r['kind'] == kind), key=lambda r: r['course'])['course']
+        plot_kind(out_dir, [r for r in rows if r['course'] == first],
+                  os.path.join(out_dir, f'kind_{kind}.png'))
+    return payload
+
+
+def plot_margins(rows: list[dict], path: str) -> None:
+    """Box plot of the worst-case tip-over margin of every run, one box per variant."""
+    from uneven_planner.plots import _pyplot
+    plt = _pyplot()
+    labels = labels_of(rows)
+    values = [[r['min_tipover_angle_deg'] for r in rows
+               if r['label'] == lab and r['min_tipover_angle_deg'] is not None]
+              for lab in labels]
+    fig, ax = plt.subplots(figsize=(1.6 * len(labels) + 2.5, 4.2))
+    ax.boxplot([v or [np.nan] for v in values], whis=(0, 100), tick_labels=labels)
+    ax.plot(range(1, len(labels) + 1), [np.mean(v) if v else np.nan for v in values], 'D',
+            color='tab:red', label='mean')
+    ax.set_ylabel('worst-case tip-over margin of a run (deg)')
+    ax.set_title(f'{len({r["course"] for r in rows})} courses (higher is safer)')
+    ax.legend(fontsize=8)
+    ax.grid(True, axis='y', alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
+
+
+def plot_kind(out_dir: str, rows: list[dict], path: str) -> None:
+    """One course, every variant: executed paths over the terrain, margins along the runs."""
+    from uneven_planner.plots import _pyplot, draw_terrain
+    plt = _pyplot()
+    reports = {}
+    for r in rows:
+        report_path = os.path.join(out_dir, 'runs', r['key'] + '.json')
+        if os.path.exists(report_path):
+            with open(report_path, encoding='utf-8') as handle:
+                reports[r['label']] = json.load(handle)
+    if not reports:
+        return
+    first = next(iter(reports.values()))
+    ends = np.array([first['start'][:2], first['goal']])
+    center = ends.mean(axis=0)
+    radius = 0.5 * float(np.ptp(ends, axis=0).max()) + 4.0
+    fig = plt.figure(figsize=(7.5, 9.5))
+    top = fig.add_axes([0.1, 0.33, 0.85, 0.62])
+    terrain = os.path.join(out_dir, 'terrains', f'{rows[0]["kind"]}_{rows[0]["seed"]}.npz')
+    draw_terrain(top, load_terrain(terrain), center, radius)
+    bottom = fig.add_axes([0.1, 0.06, 0.85, 0.2])
+    for i, (lab, report) in enumerate(reports.items()):
+        ex = report['executed']
+        color = f'C{i}'
+        top.plot(ex['x'], ex['y'], '-', color=color, lw=1.8, label=f'{lab}: {report["outcome"]}')
+        t = np.asarray(ex['t'], dtype=float)
+        bottom.plot(t - (t[0] if len(t) else 0.0), ex['tipover_min_deg'], '-', color=color,
+                    lw=1.0, label=lab)
+    top.plot(*first['start'][:2], 'o', ms=9, mfc='white', mec='k', label='start')
+    top.plot(*first['goal'], '*', ms=14, mfc='gold', mec='k', label='goal')
+    top.set_xlim(center[0] - radius, center[0] + radius)
+    top.set_ylim(center[1] - radius, center[1] + radius)
+    top.set_aspect('equal')
+    top.legend(loc='upper right', fontsize=7, framealpha=0.85)
+    top.set_title(f'{rows[0]["course"]}: executed paths of every variant')
+    bottom.set_xlabel('t since the goal was sent (s, sim time)')
+    bottom.set_ylabel('tip-over margin (deg)')
+    bottom.grid(True, alpha=0.3)
+    fig.savefig(path, dpi=100)
+    plt.close(fig)
 
 
 def plot_course(report: dict, terrain_path: str, path: str) -> None:

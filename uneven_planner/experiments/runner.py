@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+from typing import Optional
 
 import numpy as np
 
@@ -22,9 +23,15 @@ def _save(out_dir: str, name: str, payload: dict) -> str:
     return path
 
 
-def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: int = 4,
-                   seed: int = 0) -> str:
-    """Run experiment ``name`` (pose, stability, cem, closed-loop); returns a printable summary."""
+def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: Optional[int] = None,
+                   seed: int = 0, campaign: Optional[dict] = None) -> str:
+    """Run experiment ``name`` (pose, stability, cem, closed-loop); returns a printable summary.
+
+    ``pairs`` None: 24 courses for closed-loop, 4 pairs per terrain otherwise. ``campaign``:
+    closed-loop's options (variants, sensing, jobs, timeout_s, domain_base, command).
+    """
+    if pairs is None:
+        pairs = 24 if name == 'closed-loop' else 4
     if samples < 1 or pairs < 1:
         raise UserError('--samples and --pairs must be at least 1')
     try:
@@ -46,9 +53,7 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: int = 4,
         return 'wrote ' + ', '.join(plot_rough_kinds(out_dir, seed))
     if name == 'closed-loop':
         from uneven_planner.experiments.closed_loop import run_campaign
-        outcome = run_campaign(out_dir, courses=pairs)
-        _save(out_dir, 'closed_loop.json', outcome)
-        return outcome['table']
+        return run_campaign(out_dir, courses=pairs, **(campaign or {}))['table']
     return _planning(name, out_dir, pairs, seed)
 
 

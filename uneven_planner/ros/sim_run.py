@@ -1,8 +1,10 @@
 """``uneven-planner sim``: the sim and the planner as separate processes, one goal, a report.
 
 Both nodes are started as child processes (their console scripts ``husky_sim_node`` and
-``planner_node --ros-args ...``, else ``python -m uneven_planner.ros.<node>``) on a private
-ROS_DOMAIN_ID, so they talk over real ROS 2 topics exactly as on a robot;
+``planner_node --ros-args ...`` or, for ``SimRun.planner == 'baseline'``, ``baseline_node``;
+else ``python -m uneven_planner.ros.<node>``) on a private ROS_DOMAIN_ID (``ros_domain_id``;
+runs side by side each need their own), so they talk over real ROS 2 topics exactly as on a
+robot;
 this process only watches the topics (and records them with ``--bag``), sends the goal on
 ``goal_pose`` once the planner drives ``cmd_vel`` (it does so only after its JAX functions
 are compiled), and ends the run on reached, tipped, the planner giving the goal up
@@ -31,13 +33,21 @@ from uneven_planner.nav.stats import percentiles
 
 STARTUP_TIMEOUT_S = 300.0  # wall seconds for both nodes to come up (JAX compilation included)
 STOP_GRACE_S = 5.0
+# The node that drives the robot: (console script, module, params file).
+PLANNERS = {'planner': ('planner_node', 'uneven_planner.ros.planner_node', 'planner.yaml'),
+            'baseline': ('baseline_node', 'uneven_planner.ros.baseline_node', 'baseline.yaml')}
 BAG_TOPICS = ('odom', 'points', 'plan', 'cmd_vel', 'goal_pose', 'sim/status', 'diagnostics',
               '/clock')
 
 
 @dataclass(frozen=True)
 class SimRun:
-    """One closed-loop run: terrain, start, goal and how to end it."""
+    """One closed-loop run: terrain, start, goal, the driving node and how to end it.
+
+    ``planner`` names the node (a key of ``PLANNERS``; ``use_stability`` is passed to the
+    planner only); ``planner_params`` replaces its params file. ``ros_domain_id`` None draws
+    one at random (1-200), fine for one run at a time.
+    """
 
     terrain_file: str
     start: tuple[float, float, float]
@@ -51,6 +61,8 @@ class SimRun:
     sim_overrides: dict = field(default_factory=dict)
     bag_dir: Optional[str] = None
     log_dir: Optional[str] = None
+    planner: str = 'planner'
+    ros_domain_id: Optional[int] = None
 
 
 def _config_file(name: str) -> str:
@@ -117,6 +129,8 @@ def run_sim(run: SimRun) -> dict:
     from uneven_planner.core.terrain_file import load_terrain
     from uneven_planner.sim.terrains import default_terrain_path
 
+    if run.planner not in PLANNERS:
+        raise UserError(f'unknown planner {run.planner!r} (one of {", ".join(PLANNERS)})')
     terrain_file = run.terrain_file or str(default_terrain_path())
     grid = load_terrain(terrain_file)
     for what, xy in (('start', run.start[:2]), ('goal', run.goal)):
@@ -125,22 +139,25 @@ def run_sim(run: SimRun) -> dict:
                             f'{terrain_file} (or within 1 m of its edge)')
     log_dir = Path(run.log_dir or os.path.join(os.getcwd(), 'sim_logs'))
     log_dir.mkdir(parents=True, exist_ok=True)
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 200)), PYTHONUNBUFFERED='1')
+    domain = run.ros_domain_id if run.ros_domain_id is not None else random.randint(1, 200)
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
 
     sim_overrides = {'terrain_file': os.path.abspath(terrain_file),
                      'start_pose': [float(v) for v in run.start], 'use_sim_time': True}
     sim_overrides.update(run.sim_overrides)
-    planner_overrides = {'use_sim_time': True, 'use_stability': run.use_stability}
+    planner_overrides = {'use_sim_time': True}
+    if run.planner == 'planner':
+        planner_overrides['use_stability'] = run.use_stability
     planner_overrides.update(run.planner_overrides)
+    name, module, params = PLANNERS[run.planner]
     children = []
     try:
         children.append(_Child('husky_sim_node', 'uneven_planner.ros.husky_sim_node',
                                run.sim_params or _config_file('sim.yaml'), sim_overrides, env,
                                open(log_dir / 'husky_sim_node.log', 'wb')))
-        children.append(_Child('planner_node', 'uneven_planner.ros.planner_node',
-                               run.planner_params or _config_file('planner.yaml'),
-                               planner_overrides, env, open(log_dir / 'planner_node.log', 'wb')))
+        children.append(_Child(name, module, run.planner_params or _config_file(params),
+                               planner_overrides, env, open(log_dir / f'{name}.log', 'wb')))
         return _watch(run, children, log_dir)
     finally:
         for child in children:

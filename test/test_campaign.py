@@ -1,0 +1,150 @@
+"""The closed-loop campaign (issue 11) without the sim: courses, runs, resume, summary, progress.
+
+The runner that drives the sim is injected, so these tests check the campaign's bookkeeping
+(which runs, where the reports go, what is reused, what the summary and the report say) on
+synthetic reports; the runs themselves are `sim` runs, tested in test_closed_loop.py.
+"""
+
+import io
+import json
+import math
+
+import numpy as np
+import pytest
+from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
+from uneven_planner.errors import UserError
+from uneven_planner.experiments import closed_loop as cl
+from uneven_planner.sim.terrains import KINDS
+
+
+def test_courses_cover_every_kind_with_several_seeds_and_stay_on_the_terrain():
+    courses = [cl.course(i) for i in range(cl.DEFAULT_COURSES)]
+    assert len(courses) >= 24
+    assert {c.kind for c in courses} == set(KINDS)
+    for kind in KINDS:
+        assert len({c.seed for c in courses if c.kind == kind}) >= 2
+    assert 0 not in {c.seed for c in courses}  # the tuning seed
+    lengths = [c.straight_m for c in courses]
+    assert min(lengths) >= 10.0 - 1e-9 and max(lengths) <= 30.0 + 1e-9
+    assert any(length >= 25.0 for length in lengths)
+    assert len({c.name for c in courses}) == len(courses)
+    half = 0.5 * cl.TERRAIN_SIZE - 2.0
+    for c in courses:
+        assert all(abs(v) <= half for v in (*c.start[:2], *c.goal))
+        assert math.isclose(c.start[2], math.atan2(c.goal[1] - c.start[1],
+                                                   c.goal[0] - c.start[0]), abs_tol=1e-9)
+
+
+def test_jobs_run_every_variant_and_planner_once_more_without_noise():
+    jobs = cl.campaign_jobs(2, tuple(cl.VARIANTS), 'both')
+    assert len(jobs) == 2 * (len(cl.VARIANTS) + 1)
+    assert [j.key for j in jobs if not j.sensing] == ['00_bumpy_1__planner__nonoise',
+                                                      '01_rocks_1__planner__nonoise']
+    assert all(not j.sensing for j in cl.campaign_jobs(1, ('no_cs',), 'off'))
+    with pytest.raises(UserError, match='unknown variant'):
+        cl.campaign_jobs(1, ('planner', 'nav2'), 'on')
+    with pytest.raises(UserError):
+        cl.campaign_jobs(1, ('planner',), 'sometimes')
+
+
+def test_variants_reach_the_nodes_as_parameters():
+    job_on, job_off = cl.Job(cl.course(3), 'paper', True), cl.Job(cl.course(3), 'baseline', False)
+    on = cl.sim_run_for(job_on, 't.npz', 60.0, 'logs', 61)
+    assert on.planner == 'planner' and on.ros_domain_id == 61
+    assert on.planner_overrides == {'terrain_model': 'fourier', 'num_frequencies': 100,
+                                    'pose_model': 'paper'}
+    assert on.sim_overrides == {'noise_seed': 3}
+    off = cl.sim_run_for(job_off, 't.npz', 60.0, 'logs', 62)
+    assert off.planner == 'baseline' and off.sim_overrides == cl.NOISE_OFF
+    assert not cl.sim_run_for(cl.Job(cl.course(0), 'no_cs', True), 't', 1.0, 'l', 60) \
+        .use_stability
+
+
+def _row(course, kind, label, outcome, margin, latencies=(100.0,)):
+    return {'key': f'{course}__{label}', 'course': course, 'kind': kind, 'seed': 1,
+            'variant': label, 'label': label, 'sensing': 'on', 'outcome': outcome,
+            'reached': outcome == 'reached', 'tipped': outcome == 'tipped',
+            'min_tipover_angle_deg': margin, 'mean_speed_mps': 0.5, 'picture': 'p.png',
+            'planner_message': 'no way' if outcome == 'unreachable' else '',
+            'replan_latencies_ms': list(latencies)}
+
+
+def test_summary_compares_variants_over_the_courses_all_of_them_completed():
+    rows = [_row('00_bumpy_1', 'bumpy', 'planner', 'reached', 30.0, (100.0, 300.0)),
+            _row('00_bumpy_1', 'bumpy', 'baseline', 'reached', 20.0),
+            _row('01_rocks_1', 'rocks', 'planner', 'reached', 40.0),
+            _row('01_rocks_1', 'rocks', 'baseline', 'tipped', 0.0)]
+    summary = cl.summarize(rows)
+    assert summary['planner']['reached'] == 2 and summary['planner']['success_rate'] == 1.0
+    assert summary['baseline']['tipped'] == 1 and summary['baseline']['success_rate'] == 0.5
+    assert summary['planner']['mean_min_tipover_deg'] == 35.0
+    assert summary['planner']['mean_min_tipover_common_deg'] == 30.0  # bumpy only
+    assert summary['baseline']['mean_min_tipover_common_deg'] == 20.0
+    assert summary['planner']['replan_latency_ms']['max'] == 300.0  # pooled over its runs
+    assert summary['baseline']['replan_latency_ms']['p50'] == 100.0
+    kinds = cl.kind_table(rows)
+    assert kinds['rocks']['baseline'] == {'runs': 1, 'reached': 0, 'tipped': 1,
+                                          'mean_min_tipover_deg': 0.0}
+    text = cl.markdown(rows, summary, kinds, 'uneven-planner experiment closed-loop')
+    assert '| planner | 2 / 2 | 100 % |' in text
+    assert '| rocks | 1 / 1, 40.0 | 0 / 1, 0.0 |' in text
+    assert '01_rocks_1 baseline: **tipped** [picture](p.png)' in text
+    assert 'uneven-planner experiment closed-loop' in text
+
+
+def test_progress_line_says_outcome_times_and_time_left():
+    row = _row('06_hills_1', 'hills', 'baseline', 'reached', 30.0)
+    row['time_s'] = 18.23
+    assert cl.progress_line(7, 120, row, 41.2, 4800.0) == \
+        '[7/120] 06_hills_1 baseline: reached 18.2 s sim, 41 s wall; ~1 h 20 min left'
+    assert cl.progress_line(120, 120, row, 41.2, 0.0).endswith('41 s wall; done')
+    assert cl.progress_line(3, 120, row, None, None).endswith('reached (reused)')
+
+
+def _fake_report(job, out_dir, timeout_s, domain_id):
+    (sx, sy, _), (gx, gy) = job.course.start, job.course.goal
+    t = [0.0, 10.0, 20.0]
+    return {'outcome': 'reached', 'reached': True, 'tipped': False, 'time_s': 20.0,
+            'mean_speed_mps': 0.6, 'replans_per_s': 1.0, 'path_length_m': 12.0,
+            'min_tipover_angle_deg': 30.0 + domain_id,
+            'replan_latency_ms': {'p50': 90.0, 'p95': 120.0},
+            'replan_latencies_ms': [90.0, 120.0], 'plans': [], 'start': list(job.course.start),
+            'goal': list(job.course.goal), 'terrain': 'x',
+            'executed': {'t': t, 'x': [sx, 0.5 * (sx + gx), gx], 'y': [sy, 0.5 * (sy + gy), gy],
+                         'tipover_min_deg': [40.0, 35.0, 38.0]}}
+
+
+def test_a_report_already_there_is_reused_and_only_the_rest_is_run(tmp_path):
+    first = cl.Job(cl.course(0), 'planner', True)
+    (tmp_path / 'runs').mkdir()
+    (tmp_path / 'terrains').mkdir()  # a terrain already there is reused too (saves ~10 s)
+    save_terrain(tmp_path / 'terrains' / 'bumpy_1.npz',
+                 TerrainGrid.centered(np.zeros((161, 161)), 0.1))
+    reused = _fake_report(first, '', 0.0, 0)
+    reused['outcome'], reused['reached'] = 'stuck', False
+    (tmp_path / 'runs' / (first.key + '.json')).write_text(json.dumps(reused))
+    ran = []
+
+    def runner(job, out_dir, timeout_s, domain_id):
+        ran.append((job.key, domain_id))
+        return _fake_report(job, out_dir, timeout_s, domain_id)
+
+    stream = io.StringIO()
+    payload = cl.run_campaign(str(tmp_path), courses=1, variants=('planner', 'baseline'),
+                              sensing='on', runner=runner, stream=stream, domain_base=70,
+                              command='uneven-planner experiment closed-loop --pairs 1')
+    assert ran == [('00_bumpy_1__baseline', 70)]
+    lines = stream.getvalue().splitlines()
+    assert lines[0] == '[1/2] 00_bumpy_1 planner: stuck (reused)'
+    assert lines[1].startswith('[2/2] 00_bumpy_1 baseline: reached 20.0 s sim, ')
+    assert [r['outcome'] for r in payload['rows']] == ['stuck', 'reached']
+    assert payload['summary']['baseline']['mean_min_tipover_deg'] == 100.0
+    saved = json.loads((tmp_path / 'closed_loop.json').read_text())
+    assert saved['summary'] == payload['summary']
+    for name in ('runs/00_bumpy_1__baseline.json', 'runs/00_bumpy_1__baseline.png',
+                 'closed_loop.md', 'margins.png', 'kind_bumpy.png'):
+        assert (tmp_path / name).stat().st_size > 0, name
+    again = io.StringIO()
+    cl.run_campaign(str(tmp_path), courses=1, variants=('planner', 'baseline'), sensing='on',
+                    runner=runner, stream=again)
+    assert len(ran) == 1 and again.getvalue().count('(reused)') == 2
