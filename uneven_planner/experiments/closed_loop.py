@@ -49,7 +49,8 @@ NOISE_OFF = {'lidar_range_noise_m': 0.0, 'lidar_dropout': 0.0, 'odom_scale_error
              'odom_yaw_drift_deg_per_m': 0.0, 'noise_seed': 0}
 ROW_KEYS = ('outcome', 'reached', 'tipped', 'time_s', 'mean_speed_mps', 'path_length_m',
             'min_tipover_angle_deg', 'max_abs_roll_deg', 'max_abs_pitch_deg', 'replans_per_s',
-            'final_distance_m', 'true_final_distance_m', 'odom_error_m', 'planner_message',
+            'final_distance_m', 'true_final_distance_m', 'odom_error_m', 'odom_yaw_error_deg',
+            'planner_message',
             'wall_time_s', 'startup_s', 'run_wall_s')
 _DOMAIN: Optional[int] = None  # a pool worker's ROS domain, set by _pool_init
 
