@@ -70,6 +70,7 @@ setup(
             'uneven-planner = uneven_planner.cli:main',
             'planner_node = uneven_planner.ros.planner_node:main',
             'husky_sim_node = uneven_planner.ros.husky_sim_node:main',
+            'baseline_node = uneven_planner.ros.baseline_node:main',
         ],
     },
 )

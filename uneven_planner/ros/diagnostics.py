@@ -1,8 +1,9 @@
 """planner_node's diagnostics: one DiagnosticStatus with the status, latencies and counters.
 
-Level: OK for 'ok', 'reached' and 'no_goal'; ERROR for 'infeasible', 'unsafe',
-'planner_error' and a clock mismatch; WARN otherwise. The message is ``reason: text``; the
-values are strings (``diagnostic_msgs/KeyValue``), 'nan' where a figure is not known yet.
+Level: OK for 'ok', 'reached', 'no_goal' (and baseline_node's 'following'); ERROR for
+'infeasible', 'unsafe', 'planner_error' and a clock mismatch; WARN otherwise. The message is
+``reason: text``; the values are strings (``diagnostic_msgs/KeyValue``), 'nan' where a figure
+is not known yet.
 """
 
 from __future__ import annotations
@@ -12,7 +13,7 @@ from typing import Any, Mapping, Optional
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
-OK_REASONS = ('ok', 'reached', 'no_goal', 'recovering')
+OK_REASONS = ('ok', 'reached', 'no_goal', 'recovering', 'following')
 ERROR_REASONS = ('infeasible', 'unsafe', 'planner_error', 'goal_unsafe', 'unreachable',
                  'stuck')
 

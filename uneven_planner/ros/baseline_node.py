@@ -1,0 +1,456 @@
+"""baseline_node: the "usual way" for evaluation: costmap of the height map, A*, pure pursuit.
+
+Not the product's planner: what a Nav2 / grid_map user would set up for a Husky instead, on
+the same topics as planner_node so the simulator and ``uneven-planner sim`` drive it alike.
+Subscribes ``points`` (sensor_msgs/PointCloud2, sensor-data QoS), ``odom``
+(nav_msgs/Odometry), ``goal_pose`` (geometry_msgs/PoseStamped) and ``imu`` (sensor_msgs/Imu:
+roll and pitch of 2-D odometry, :mod:`uneven_planner.nav.attitude`); publishes ``plan``
+(nav_msgs/Path in the odom frame, z from the height map), ``cmd_vel`` (geometry_msgs/Twist,
+or TwistStamped) and ``diagnostics`` (:mod:`uneven_planner.ros.diagnostics`: ``status``,
+``ready``, ``cycle``, ``replan_latency_ms`` among the values). The loop itself is
+:mod:`uneven_planner.nav.baseline.navigator`; parameters:
+:mod:`uneven_planner.ros.baseline_params`.
+
+Clouds, odometry and goals are taken as planner_node takes them (the same decoding, frames
+and map), so both see the same height map. A plain node: one SingleThreadedExecutor, timers
+on the steady clock (cmd_vel, map update, replan check, diagnostics), replans every
+``replan_period_s`` of ROS time. Malformed messages are logged and dropped; an exception in a
+callback is logged and commands zero; shutdown (SIGINT / SIGTERM) commands zero.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+import signal
+import sys
+import threading
+import time
+import traceback
+from typing import Any, Callable, Optional
+
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry, Path as PathMsg
+import numpy as np
+import rclpy
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
+from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import Imu, PointCloud2
+from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
+from uneven_planner.nav.baseline.navigator import BaselineNavigator, ReplanReport
+from uneven_planner.nav.cloud_codec import CloudError
+from uneven_planner.nav.gates import Status
+from uneven_planner.nav.stats import RateMeter
+from uneven_planner.ros import diagnostics
+from uneven_planner.ros.baseline_params import build_settings, NODE_NAME, PARAMETERS
+from uneven_planner.ros.baseline_params import unknown_names, usage
+from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
+from uneven_planner.ros.conversions import make_twist_stamped, odometry_to_state, path_msg
+from uneven_planner.ros.conversions import pose_stamped_to_xy, sec_to_stamp, stamp_to_sec
+from uneven_planner.ros.frames import Frames
+from uneven_planner.ros.startup import clock_mismatch
+
+LOG_REPEAT_S = 10.0  # a repeated kind of bad input is logged at most this often
+CLOCK_JUMP_BACK_S = 0.5  # ROS time going back more than this clears the map
+FLUSH_S = 0.2  # let the last zero command leave before the node is destroyed
+
+
+class BaselineNodeError(ValueError):
+    """A parameter the node cannot start with; ``str()`` is a one-line message."""
+
+
+def _guarded(where: str) -> Callable:
+    """Wrap a callback: an exception is logged with its traceback and stops the robot."""
+    def decorate(method: Callable) -> Callable:
+        @functools.wraps(method)
+        def wrapper(self: 'BaselineNode', *args: Any) -> Any:
+            try:
+                return method(self, *args)
+            except Exception as error:  # noqa: B902 - the node must survive any callback bug
+                self._on_exception(where, error)
+        return wrapper
+    return decorate
+
+
+class BaselineNode(Node):
+    """Feeds the baseline navigator from topics and publishes its paths and commands."""
+
+    def __init__(self, **kwargs: Any) -> None:
+        """Declare and check the parameters, create the interfaces.
+
+        Raises:
+            BaselineNodeError: for a parameter of the wrong type, out of range or inconsistent.
+        """
+        super().__init__(NODE_NAME, **kwargs)
+        values = {}
+        for spec in PARAMETERS:
+            try:
+                values[spec.name] = self.declare_parameter(spec.name, spec.default,
+                                                           spec.descriptor()).value
+            except InvalidParameterTypeException:
+                raise BaselineNodeError(
+                    f'parameter {spec.name} must be of the type of its default '
+                    f'{spec.default!r} (write 1.0, not 1, for a double)') from None
+            except InvalidParameterValueException:
+                raise BaselineNodeError(
+                    f'parameter {spec.name} must lie in [{spec.low}, {spec.high}]') from None
+        try:
+            settings = build_settings(values)
+        except ValueError as error:
+            raise BaselineNodeError(str(error)) from None
+        unknown = unknown_names(self._parameter_overrides)
+        if unknown:
+            self.get_logger().warning(f'ignoring unknown parameters (see baseline_node '
+                                      f'--help): {", ".join(unknown)}')
+        self._p = settings.values
+        self.nav = BaselineNavigator(settings.navigator, settings.vehicle)
+        self._attitude = AttitudeEstimator(**settings.attitude)
+        self.frames = Frames(self, self._p['odom_frame_id'], self._p['base_frame_id'],
+                             self._p['lidar_frame_id'], settings.lidar, self.nav.pose_at)
+        self._logged: dict[str, float] = {}
+        self._counts = {'clouds': 0, 'clouds_superseded': 0, 'clouds_dropped': 0,
+                        'odom_dropped': 0, 'goals_dropped': 0, 'imu_dropped': 0,
+                        'clock_jumps': 0, 'callback_errors': 0}
+        self._cloud_msg: Optional[PointCloud2] = None
+        self._status = Status('no_goal', 'ready')
+        self._odom_wall = -math.inf
+        self._idle_zero_sent = False
+        self._clock_problem: Optional[str] = None
+        self._cmd_rate = RateMeter(window=5.0)
+        self._next_diag = 0.0
+        self._last_replan_t = -math.inf
+        self._last_now: Optional[float] = None
+        self._last_report: Optional[ReplanReport] = None
+        self.ready = False
+        self._create_interfaces()
+        self.ready = True
+        self.get_logger().info('baseline ready (costmap + A* + regulated pure pursuit)')
+        self._publish_diagnostics()
+
+    def _create_interfaces(self) -> None:
+        """Create the publishers, subscriptions and steady-clock timers."""
+        p = self._p
+        latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._cmd_pub = self.create_publisher(TwistStamped if p['twist_stamped'] else Twist,
+                                              'cmd_vel', 10)
+        self._plan_pub = self.create_publisher(PathMsg, 'plan', latched)
+        self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
+        self.create_subscription(PointCloud2, 'points', self._on_cloud, qos_profile_sensor_data)
+        self.create_subscription(Odometry, 'odom', self._on_odom, qos_profile_sensor_data)
+        self.create_subscription(Imu, 'imu', self._on_imu, qos_profile_sensor_data)
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(1.0 / p['control_rate_hz'], self._on_control, clock=steady)
+        self.create_timer(1.0 / p['map_update_rate_hz'], self._ingest_cloud, clock=steady)
+        self.create_timer(0.05, self._on_replan_timer, clock=steady)
+        self.create_timer(0.1, self._on_diagnostics, clock=steady)
+
+    # ------------------------------------------------------------------ subscriptions
+
+    @_guarded('cloud callback')
+    def _on_cloud(self, msg: PointCloud2) -> None:
+        """Keep only the newest cloud; the map timer processes it."""
+        if self._cloud_msg is not None:
+            self._counts['clouds_superseded'] += 1
+        self._cloud_msg = msg
+        self._counts['clouds'] += 1
+
+    @_guarded('odometry callback')
+    def _on_odom(self, msg: Odometry) -> None:
+        """Pass valid odometry in the odom frame on, completed if it is 2-D."""
+        frame = msg.header.frame_id
+        if frame not in ('', self._p['odom_frame_id']):
+            self._counts['odom_dropped'] += 1
+            self._warn('odom_frame', f'dropped odometry in frame {frame!r}, expected '
+                       f'{self._p["odom_frame_id"]!r}')
+            return
+        try:
+            state = odometry_to_state(msg)
+        except ValueError as error:
+            self._counts['odom_dropped'] += 1
+            self._warn('odom_malformed', f'dropped malformed odometry: {error}')
+            return
+        problem = clock_mismatch(self._now(), state.stamp, self._p['odom_timeout_s'],
+                                 bool(self.get_parameter('use_sim_time').value))
+        if problem is not None and self._clock_problem is None:
+            self.get_logger().error(f'clock mismatch: {problem}')
+        self._clock_problem = problem
+        source = self._attitude.source
+        state = self._attitude.complete(state)
+        if self._attitude.source != source:
+            self.get_logger().info(f'odometry z, roll, pitch: {SOURCES[self._attitude.source]}')
+        self.nav.on_odom(state, state.stamp)
+        self._odom_wall = time.monotonic()
+
+    @_guarded('imu callback')
+    def _on_imu(self, msg: Imu) -> None:
+        """Pass the IMU's attitude to the estimator that completes 2-D odometry."""
+        try:
+            self._attitude.on_imu(imu_to_sample(msg))
+        except ValueError as error:
+            self._counts['imu_dropped'] += 1
+            self._warn('imu_malformed', f'dropped IMU sample: {error}')
+
+    @_guarded('goal callback')
+    def _on_goal(self, msg: PoseStamped) -> None:
+        """Take a goal in the odom frame or the robot's frames (relative to the robot)."""
+        try:
+            x, y = pose_stamped_to_xy(msg)
+        except ValueError as error:
+            self._counts['goals_dropped'] += 1
+            self.get_logger().warning(f'dropped goal: {error}')
+            return
+        frame = msg.header.frame_id or self._p['odom_frame_id']
+        xy = self.frames.point_in_odom(frame, x, y)
+        if xy is None:
+            self._counts['goals_dropped'] += 1
+            self.get_logger().warning(f'dropped goal in unknown frame {frame!r} (use '
+                                      f'{self._p["odom_frame_id"]!r} or '
+                                      f'{self._p["base_frame_id"]!r})')
+            return
+        if self.nav.set_goal(xy, self._now()):
+            self._last_replan_t = -math.inf  # plan at once
+            self.get_logger().info(f'goal ({xy[0]:.2f}, {xy[1]:.2f}) in '
+                                   f'{self._p["odom_frame_id"]} (sent in {frame})')
+        self._idle_zero_sent = False
+
+    # ------------------------------------------------------------------ timers
+
+    @_guarded('map update timer')
+    def _ingest_cloud(self) -> None:
+        """Decode, transform and add the newest cloud to the map; drop bad ones with a log."""
+        msg, self._cloud_msg = self._cloud_msg, None
+        if msg is None:
+            return
+        try:
+            points = cloud_to_xyz(msg, max_points=self._p['max_cloud_points'])
+        except CloudError as error:
+            self._counts['clouds_dropped'] += 1
+            self._warn(f'cloud_{error.kind}', f'dropped malformed cloud ({error.kind}): '
+                       f'{error}')
+            return
+        stamp = stamp_to_sec(msg.header.stamp)
+        if stamp - self._now() > self._p['cloud_timeout_s']:
+            self._counts['clouds_dropped'] += 1
+            self._warn('cloud_future', f'dropped a cloud stamped {stamp - self._now():.1f} s '
+                       "ahead of this node's clock (use_sim_time?)")
+            return
+        frame = msg.header.frame_id
+        if frame not in ('', self._p['odom_frame_id']):
+            pose = self.frames.in_odom(frame, stamp, self._p['cloud_pose_max_gap_s'])
+            if pose is None:
+                self._counts['clouds_dropped'] += 1
+                self._warn('cloud_no_pose', f'dropped cloud in frame {frame!r}: no pose for '
+                           'its stamp (unknown frame, or no odometry near it)')
+                return
+            points = pose.apply(points)
+        try:
+            self.nav.on_cloud(points, stamp)
+        except ValueError as error:
+            self._counts['clouds_dropped'] += 1
+            self._warn('cloud_invalid', f'dropped cloud: {error}')
+
+    @_guarded('replan timer')
+    def _on_replan_timer(self) -> None:
+        """Replan every replan_period_s of ROS time; clear the map if the clock jumps back."""
+        now = self._now()
+        if self._last_now is not None and now < self._last_now - CLOCK_JUMP_BACK_S:
+            self._counts['clock_jumps'] += 1
+            self.nav.reset('the clock jumped back: cleared the map and every stamp')
+            self._warn('clock_back', 'the clock jumped back: cleared the map and every stamp')
+            self._last_replan_t = -math.inf
+        self._last_now = now
+        if now - self._last_replan_t < self._p['replan_period_s']:
+            return
+        self._last_replan_t = now
+        report = self.nav.replan(now)
+        if report.latency_s > 0.0:
+            self._last_report = report
+            self._publish_plan(report)
+            self._set_status(report.status)
+            self._publish_diagnostics()  # one per replan, with its latency
+
+    @_guarded('control timer')
+    def _on_control(self) -> None:
+        """Publish cmd_vel while a goal is active; with none, one zero and then silence."""
+        v, omega, status = self.nav.command(self._now())
+        silent = time.monotonic() - self._odom_wall
+        if silent > self._p['odom_timeout_s'] and status.reason not in ('no_odom', 'stale_odom'):
+            # Under use_sim_time a dead simulator freezes the clock: the steady clock watches.
+            v, omega = 0.0, 0.0
+            status = Status('stale_odom', f'no odometry received for {silent:.1f} s')
+        if self.nav.goal is None or status.reason == 'reached':
+            if not self._idle_zero_sent:
+                self._publish_cmd(0.0, 0.0)
+                self._idle_zero_sent = True
+                if status.reason == 'reached':
+                    self._publish_plan(None)
+        else:
+            self._publish_cmd(v, omega)
+            self._idle_zero_sent = False
+        self._set_status(status)
+
+    @_guarded('diagnostics timer')
+    def _on_diagnostics(self) -> None:
+        """Publish the diagnostics when due (every period and on a status change)."""
+        if time.monotonic() >= self._next_diag:
+            self._publish_diagnostics()
+
+    # ------------------------------------------------------------------ outputs
+
+    def _set_status(self, status: Status) -> None:
+        """Remember the status; log a change and publish diagnostics soon."""
+        if status.reason != self._status.reason:
+            if status.reason in diagnostics.ERROR_REASONS:
+                self.get_logger().warning(f'{status.reason}: {status.message}')
+            else:
+                self.get_logger().info(f'{status.reason}: {status.message}')
+            self._next_diag = 0.0
+        self._status = status
+
+    def _publish_plan(self, report: Optional[ReplanReport]) -> None:
+        """Publish the path (empty when there is none) in the odom frame."""
+        stamp = self._stamp()
+        path = None if report is None else report.path
+        if path is None:
+            rows = np.zeros((0, 6))
+        else:
+            yaw = np.arctan2(np.diff(path[:, 1], append=path[-1, 1]),
+                             np.diff(path[:, 0], append=path[-1, 0]))
+            if len(yaw) > 1:
+                yaw[-1] = yaw[-2]
+            rows = np.column_stack([path, np.zeros(len(path)), np.zeros(len(path)), yaw])
+        self._plan_pub.publish(path_msg(self._p['odom_frame_id'], stamp, rows))
+
+    def _publish_diagnostics(self) -> None:
+        """Publish one DiagnosticArray with the status, latencies and counters."""
+        wall = time.monotonic()
+        self._next_diag = wall + self._p['diagnostics_period_s']
+        status, nav = self._status, self.nav
+        latency = nav.latency_ms()
+        goal = nav.goal
+        report = self._last_report
+        values = {
+            'ready': str(self.ready).lower(),
+            'status': status.reason,
+            'cycle': str(nav.replans),
+            'replan_latency_ms': ('nan' if report is None else
+                                  f'{1e3 * report.latency_s:.1f}'),
+            'replan_latency_ms_p50': diagnostics.fmt(latency['p50']),
+            'replan_latency_ms_p95': diagnostics.fmt(latency['p95']),
+            'replan_latency_ms_max': diagnostics.fmt(latency['max']),
+            'replans': str(nav.replans),
+            'map_cells': str(len(nav.map)),
+            'cmd_vel_rate_hz': f'{self._cmd_rate.rate(wall):.1f}',
+            'goal': 'none' if goal is None else f'{goal[0]:.2f},{goal[1]:.2f}',
+            'path_points': '0' if nav.path is None else str(len(nav.path)),
+            'pursuit_mode': nav.pursuit.mode,
+            'clock': self._clock_problem or 'ok',
+            'attitude_source': 'none' if self._odom_wall == -math.inf else self._attitude.source,
+            'planner': 'baseline',
+        }
+        if report is not None and report.costmap is not None:
+            known = report.costmap.known
+            values['costmap_known_fraction'] = f'{float(known.mean()):.2f}'
+            values['costmap_lethal_fraction'] = f'{float(report.costmap.lethal.mean()):.3f}'
+        values.update({key: str(count) for key, count in self._counts.items()})
+        self._diag_pub.publish(diagnostics.diagnostic_array(
+            self.get_name(), status.reason, status.message, values, self._stamp(),
+            clock_problem=self._clock_problem is not None))
+
+    def _publish_cmd(self, v: float, omega: float) -> None:
+        """Publish one cmd_vel (Twist or TwistStamped)."""
+        if self._p['twist_stamped']:
+            self._cmd_pub.publish(make_twist_stamped(v, omega, self._p['base_frame_id'],
+                                                     self._stamp()))
+        else:
+            self._cmd_pub.publish(make_twist(v, omega))
+        self._cmd_rate.tick(time.monotonic())
+
+    def stop(self, message: str) -> None:
+        """Drop the goal, command zero and clear the plan (shutdown)."""
+        self.nav.clear_goal(message)
+        self._publish_cmd(0.0, 0.0)
+        self._publish_plan(None)
+        self._idle_zero_sent = True
+
+    # ------------------------------------------------------------------ helpers
+
+    def _now(self) -> float:
+        """Return the node's ROS time (sim time under use_sim_time) in seconds."""
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _stamp(self) -> Any:
+        """Return the node's time as a message stamp (0 before the first /clock)."""
+        return sec_to_stamp(max(self._now(), 0.0))
+
+    def _warn(self, kind: str, message: str) -> None:
+        """Log the first input problem of a kind, then at most every LOG_REPEAT_S."""
+        wall = time.monotonic()
+        if wall - self._logged.get(kind, -math.inf) >= LOG_REPEAT_S:
+            self._logged[kind] = wall
+            self.get_logger().warning(message)
+
+    def _on_exception(self, where: str, error: Exception) -> None:
+        """Log an unexpected exception with its traceback and stop the robot at once."""
+        self._counts['callback_errors'] += 1
+        self._warn('exception ' + where, f'{where} failed; stopping the robot:\n'
+                   + traceback.format_exc())
+        self._publish_cmd(0.0, 0.0)
+
+    def summary(self) -> str:
+        """Return the replan latency statistics and cloud counters of the run."""
+        latency = self.nav.latency_ms()
+        return (f'{self.nav.replans} replans, latency p50 {diagnostics.fmt(latency["p50"])} ms,'
+                f' p95 {diagnostics.fmt(latency["p95"])} ms; clouds {self._counts["clouds"]} '
+                f'received, {self._counts["clouds_dropped"]} dropped')
+
+
+def main(argv: Optional[list[str]] = None) -> int:
+    """Run the node until SIGINT / SIGTERM; ``--help`` prints the usage. Returns the exit code."""
+    args = sys.argv[1:] if argv is None else list(argv)
+    own = args[:args.index('--ros-args')] if '--ros-args' in args else args
+    if '-h' in own or '--help' in own:
+        print(usage())
+        return 0
+    if own:
+        print(f'{NODE_NAME}: error: unknown arguments {own} (see --help)', file=sys.stderr)
+        return 2
+    try:
+        rclpy.init(args=[NODE_NAME] + args, signal_handler_options=SignalHandlerOptions.NO)
+    except RuntimeError as error:
+        print(f'{NODE_NAME}: error: {str(error).split(", at ")[0]}', file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    previous = {signum: signal.signal(signum, lambda *_: stop.set())
+                for signum in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        node = BaselineNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.1)
+    except BaselineNodeError as error:
+        print(f'{NODE_NAME}: error: {error}', file=sys.stderr)
+        code = 1
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+        if node is not None:
+            node.stop('shutting down')
+            time.sleep(FLUSH_S)
+            node.get_logger().info(node.summary())
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
