@@ -14,7 +14,7 @@ import pytest
 from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
 from uneven_planner.errors import UserError
 from uneven_planner.experiments import closed_loop as cl
-from uneven_planner.sim.terrains import KINDS
+from uneven_planner.sim.terrains import KINDS, make_terrain
 
 
 def test_courses_cover_every_kind_with_several_seeds_and_stay_on_the_terrain():
@@ -148,3 +148,21 @@ def test_a_report_already_there_is_reused_and_only_the_rest_is_run(tmp_path):
     cl.run_campaign(str(tmp_path), courses=1, variants=('planner', 'baseline'), sensing='on',
                     runner=runner, stream=again)
     assert len(ran) == 1 and again.getvalue().count('(reused)') == 2
+
+
+@pytest.mark.slow
+def test_one_short_baseline_course_in_the_sim_writes_its_report_and_picture(tmp_path):
+    # The real runner, the baseline node (the planner's JAX warm-up alone takes > 60 s):
+    # 6 m on gentle hills, the noise off, on a ROS domain of the campaign's range.
+    short = cl.Course(99, 'hills', 1, (-3.0, 0.0, 0.0), (3.0, 0.0))
+    job = cl.Job(short, 'baseline', False)
+    (tmp_path / 'runs').mkdir()
+    (tmp_path / 'terrains').mkdir()
+    save_terrain(tmp_path / 'terrains' / 'hills_1.npz', make_terrain('hills', 1, size=16.0))
+    row, wall_s = cl.execute(job, str(tmp_path), 60.0, cl.DOMAIN_BASE + 19)
+    assert row['outcome'] == 'reached', row['planner_message']
+    assert row['final_distance_m'] <= 0.5 and row['min_tipover_angle_deg'] > 10.0
+    assert row['replan_latency_p50_ms'] is not None and row['sensing'] == 'off' and wall_s > 0
+    saved = json.loads((tmp_path / 'runs' / (job.key + '.json')).read_text())
+    assert saved['straight_m'] == 6.0 and saved['outcome'] == 'reached'
+    assert (tmp_path / 'runs' / (job.key + '.png')).stat().st_size > 10_000
