@@ -38,6 +38,8 @@
                                     # 7 m patch radius): 141 x 141 cells of 0.1 m
     plan_downsample: 2              # A* on 0.2 m cells (worst of 2 x 2 map cells)
     cost_weight: 3.0                # step cost = length x (1 + cost_weight x cell cost)
+    escape_radius: 0.6              # m, a robot standing on a lethal cell may leave through
+                                    # lethal cells this near (footprint clearing + recovery)
     allow_unknown: true             # A* may cross unobserved cells (Nav2's default) ...
     unknown_cost: 0.5               # ... at this cell cost; the path never ends in one
 

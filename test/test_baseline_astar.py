@@ -65,3 +65,12 @@ def test_a_goal_off_the_grid_or_behind_a_wall_is_approached_as_near_as_possible(
     assert near.cells is not None and not near.reaches_goal_cell
     assert near.cells[-1, 1] == 19
     assert math.isclose(near.cells[-1, 0], 15)
+
+
+def test_a_robot_on_a_lethal_cell_may_leave_it_nearby_only():
+    cost = np.zeros((30, 30))
+    cost[10:20, 10:20] = LETHAL  # the robot stands in the middle of a lethal patch
+    assert search(cost, (15, 15), (15.0, 28.0), escape_cells=1.0).cells is None
+    found = search(cost, (15, 15), (15.0, 28.0), escape_cells=6.0)
+    assert found.reaches_goal_cell
+    assert np.all(cost[found.cells[5:, 0], found.cells[5:, 1]] < LETHAL)  # straight out

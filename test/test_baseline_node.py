@@ -22,7 +22,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import PointCloud2, PointField
 from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
-from uneven_planner.ros import baseline_node
+from uneven_planner.ros import baseline_node, baseline_params
+import yaml
 
 pytestmark = pytest.mark.slow
 
@@ -145,3 +146,18 @@ def test_help_and_a_bad_parameter_are_one_line_answers(capsys):
         env=dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 200))))
     assert result.returncode == 1
     assert 'costmap.max_slope_deg' in result.stderr.strip().splitlines()[-1]
+
+
+def test_baseline_yaml_sets_every_parameter_to_its_default():
+    with open(os.path.join(REPO, 'config', 'baseline.yaml')) as stream:
+        params = yaml.safe_load(stream)['/**']['ros__parameters']
+
+    def flat(mapping, prefix=''):
+        for key, value in mapping.items():
+            if isinstance(value, dict):
+                yield from flat(value, prefix + key + '.')
+            else:
+                yield prefix + key, value
+
+    values = dict(flat(params))
+    assert values == {spec.name: spec.default for spec in baseline_params.PARAMETERS}

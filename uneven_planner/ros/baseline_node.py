@@ -354,6 +354,8 @@ class BaselineNode(Node):
             'attitude_source': 'none' if self._odom_wall == -math.inf else self._attitude.source,
             'planner': 'baseline',
         }
+        values.update({key: diagnostics.fmt(value, 2 if key.endswith('cost') else 1)
+                       for key, value in nav.last_search.items()})
         if report is not None and report.costmap is not None:
             known = report.costmap.known
             values['costmap_known_fraction'] = f'{float(known.mean()):.2f}'

@@ -47,6 +47,8 @@ _NAVIGATOR = {
     'window_half_size': ('half side of the costmap window around the robot, m', 1.0, 50.0),
     'plan_downsample': ('A* cells are this many map cells on a side', 1, 10),
     'cost_weight': ('step cost = length x (1 + cost_weight x cell cost)', 0.0, 100.0),
+    'escape_radius': ('m, a robot on a lethal cell may leave through lethal cells this near',
+                      0.01, 5.0),
     'allow_unknown': ('A* may cross unobserved cells (Nav2 default true)', None, None),
     'unknown_cost': ('cell cost of unobserved cells when allowed', 0.0, 0.99),
     'goal_tolerance': ('m, goal reached', 0.01, 10.0),

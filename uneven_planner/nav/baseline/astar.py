@@ -11,6 +11,11 @@ The target is the goal's cell when the goal lies on the grid and is free and kno
 cell nearest to the goal. When no path reaches the target, the search has explored everything
 reachable, and the path goes to the explored cell nearest to the goal instead, provided that
 cell is nearer to the goal than the start: the robot gets as close as the map allows.
+
+A robot whose own cell is lethal (a new observation, or inflation reaching under it) may leave
+through lethal cells within ``escape_cells`` of the start, at the highest traversal cost:
+what Nav2 users get from footprint clearing and a recovery; without it the search is over
+before it starts.
 """
 
 from __future__ import annotations
@@ -64,7 +69,7 @@ def _target(free_known: np.ndarray, goal_rc: Sequence[float]) -> Optional[tuple[
 
 def search(cost: np.ndarray, start: tuple[int, int], goal_rc: Sequence[float],
            weight: float = 2.0, allow_unknown: bool = True,
-           unknown_cost: float = 0.5) -> SearchResult:
+           unknown_cost: float = 0.5, escape_cells: float = 3.0) -> SearchResult:
     """Search from ``start`` (row, column) towards ``goal_rc`` (fractional row, column).
 
     ``goal_rc`` may lie outside the grid. The start cell itself may be costly (the robot is
@@ -75,6 +80,10 @@ def search(cost: np.ndarray, start: tuple[int, int], goal_rc: Sequence[float],
         return SearchResult(None, None, False, 0, 'start_blocked')
     entry = _step_costs(cost, weight, allow_unknown, unknown_cost)
     free_known = np.isfinite(cost) & np.isfinite(entry)
+    if not np.isfinite(entry[start]):
+        rows, cols = np.ogrid[:n_rows, :n_cols]
+        near = (rows - start[0]) ** 2 + (cols - start[1]) ** 2 <= escape_cells ** 2
+        entry[near & ~np.isfinite(entry)] = 1.0 + weight
     target = _target(free_known, goal_rc)
     if target is None:
         return SearchResult(None, None, False, 0, 'no_target')

@@ -45,6 +45,7 @@ class NavigatorConfig:
     window_half_size: float = 7.0
     plan_downsample: int = 2
     cost_weight: float = 3.0
+    escape_radius: float = 0.6
     allow_unknown: bool = True
     unknown_cost: float = 0.5
     goal_tolerance: float = 0.3
@@ -60,6 +61,7 @@ class NavigatorConfig:
     def __post_init__(self) -> None:
         """Reject settings the loop cannot run with."""
         for name in ('map_cell_size', 'map_keep_radius', 'window_half_size', 'goal_tolerance',
+                     'escape_radius',
                      'unreachable_time_s', 'stuck_time_s', 'stuck_progress_m',
                      'odom_timeout_s', 'cloud_timeout_s'):
             value = getattr(self, name)
@@ -103,6 +105,7 @@ class BaselineNavigator:
         self._cloud_stamp = -math.inf
         self.replans = 0
         self.latencies_ms: list[float] = []
+        self.last_search: dict[str, float] = {}  # timings and costs of the last search
         self.clear_goal()
 
     # ------------------------------------------------------------------ inputs
@@ -238,9 +241,14 @@ class BaselineNavigator:
         start = coarse.index(*robot)
         goal_rc = ((self.goal[1] - coarse.origin[1]) / coarse.cell,
                    (self.goal[0] - coarse.origin[0]) / coarse.cell)
+        costmap_s = self._clock() - started
         found = search(coarse_cost, start, goal_rc, cfg.cost_weight, cfg.allow_unknown,
-                       cfg.unknown_cost)
+                       cfg.unknown_cost, cfg.escape_radius / coarse.cell)
         latency = self._clock() - started
+        self.last_search = {'costmap_ms': 1e3 * costmap_s,
+                            'astar_ms': 1e3 * (latency - costmap_s),
+                            'astar_expanded': found.expanded,
+                            'start_cost': costmap.cost_at(*robot), 'goal_cost': goal_cost}
         self.replans += 1
         self.latencies_ms.append(1e3 * latency)
         if self._unsafe_count >= cfg.goal_unsafe_cycles:
@@ -260,7 +268,9 @@ class BaselineNavigator:
             else:
                 self._path = None
                 self.pursuit.reset()
-                status = self._status = Status('planning', f'no path ({found.reason})')
+                status = self._status = Status(
+                    'planning', f'no path ({found.reason}; {found.expanded} cells searched, '
+                    f'cost under the robot {self.last_search["start_cost"]:.2f})')
             return ReplanReport(now, status, latency, costmap=costmap)
         xs, ys = coarse.centre(found.cells[:, 0], found.cells[:, 1])
         xy = np.column_stack([xs, ys])
