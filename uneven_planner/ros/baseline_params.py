@@ -54,8 +54,8 @@ _NAVIGATOR = {
     'goal_tolerance': ('m, goal reached', 0.01, 10.0),
     'goal_unsafe_cycles': ('replans in a row with the goal lethal before goal_unsafe', 1, 100),
     'unreachable_time_s': ('s without a path before unreachable', 0.1, 600.0),
-    'stuck_time_s': ('s without progress before stuck', 0.1, 600.0),
-    'stuck_progress_m': ('m, what counts as progress', 0.01, 10.0),
+    'stuck_time_s': ('s the robot may stay within stuck_progress_m before stuck', 0.1, 600.0),
+    'stuck_progress_m': ('m, the robot must move this far every stuck_time_s', 0.01, 10.0),
     'odom_timeout_s': ('older odometry: stop (stale_odom), s', 0.01, 10.0),
     'cloud_timeout_s': ('no cloud stamped within this: stop (no_cloud), s', 0.01, 60.0),
 }

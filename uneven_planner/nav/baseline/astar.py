@@ -58,8 +58,12 @@ def _step_costs(cost: np.ndarray, weight: float, allow_unknown: bool,
     return entry
 
 
-def _target(free_known: np.ndarray, goal_rc: Sequence[float]) -> Optional[tuple[int, int]]:
-    """Return the free known cell nearest to the (fractional) goal cell, or None."""
+def _target(free_known: np.ndarray, goal_cell: tuple[int, int],
+            goal_rc: Sequence[float]) -> Optional[tuple[int, int]]:
+    """Return the goal's cell if free and known, else the free known cell nearest to it."""
+    n_rows, n_cols = free_known.shape
+    if 0 <= goal_cell[0] < n_rows and 0 <= goal_cell[1] < n_cols and free_known[goal_cell]:
+        return goal_cell
     rows, cols = np.nonzero(free_known)
     if rows.size == 0:
         return None
@@ -84,11 +88,11 @@ def search(cost: np.ndarray, start: tuple[int, int], goal_rc: Sequence[float],
         rows, cols = np.ogrid[:n_rows, :n_cols]
         near = (rows - start[0]) ** 2 + (cols - start[1]) ** 2 <= escape_cells ** 2
         entry[near & ~np.isfinite(entry)] = 1.0 + weight
-    target = _target(free_known, goal_rc)
+    goal_cell = (int(math.floor(goal_rc[0] + 0.5)), int(math.floor(goal_rc[1] + 0.5)))
+    target = _target(free_known, goal_cell, goal_rc)
     if target is None:
         return SearchResult(None, None, False, 0, 'no_target')
-    goal_r, goal_c = int(math.floor(goal_rc[0] + 0.5)), int(math.floor(goal_rc[1] + 0.5))
-    on_goal = target == (goal_r, goal_c)
+    on_goal = target == goal_cell
     blocked = ~np.isfinite(entry)
     entry_list = entry.tolist()
     blocked_list = blocked.tolist()

@@ -11,7 +11,9 @@ Statuses (``Status.reason``): the planner's input gate ('no_odom', 'stale_odom',
 (within ``goal_tolerance``) and the terminal ones of ``nav.gates.TERMINAL``, which end the goal
 with the robot stopped until a new goal: 'goal_unsafe' (the goal's cell, once observed, is
 lethal in ``goal_unsafe_cycles`` replans in a row), 'unreachable' (no path for
-``unreachable_time_s``), 'stuck' (no ``stuck_progress_m`` of progress for ``stuck_time_s``).
+``unreachable_time_s``), 'stuck' (the robot has not moved ``stuck_progress_m`` from where it
+was ``stuck_time_s`` ago: Nav2's SimpleProgressChecker, which lets a path detour away from the
+goal, unlike the planner's distance-to-goal monitor).
 """
 
 from __future__ import annotations
@@ -31,7 +33,6 @@ from uneven_planner.nav.baseline.pure_pursuit import PurePursuit, PursuitConfig
 from uneven_planner.nav.gates import input_gate, Status
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.pose_history import footprint_points, OdomLike, PoseHistory
-from uneven_planner.nav.progress import ProgressMonitor
 
 
 @dataclass(frozen=True)
@@ -46,7 +47,7 @@ class NavigatorConfig:
     plan_downsample: int = 2
     cost_weight: float = 3.0
     escape_radius: float = 0.6
-    allow_unknown: bool = True
+    allow_unknown: bool = False
     unknown_cost: float = 0.5
     goal_tolerance: float = 0.3
     goal_unsafe_cycles: int = 2
@@ -99,7 +100,6 @@ class BaselineNavigator:
                               keep_radius=config.map_keep_radius, reduce=config.map_reduce)
         self.history = PoseHistory()
         self.pursuit = PurePursuit(config.pursuit)
-        self._progress = ProgressMonitor(config.stuck_time_s, config.stuck_progress_m, 0)
         self._odom: Optional[OdomLike] = None
         self._odom_stamp = -math.inf
         self._cloud_stamp = -math.inf
@@ -148,7 +148,7 @@ class BaselineNavigator:
         self._last_path_t = -math.inf
         self._goal_stamp = -math.inf
         self._unsafe_count = 0
-        self._progress.reset(-math.inf)
+        self._checkpoint: Optional[tuple[float, np.ndarray]] = None  # (time, x y)
         self.pursuit.reset()
         self._status = Status('no_goal', message)
 
@@ -255,9 +255,10 @@ class BaselineNavigator:
             status = self._give_up(Status('goal_unsafe', f'the goal lies on lethal ground '
                                           f'(cost {goal_cost:.2f}, {distance:.2f} m away)'))
             return ReplanReport(now, status, latency, costmap=costmap)
-        if self._progress.update(now, distance) == 'give_up':
-            status = self._give_up(Status('stuck', f'no progress towards the goal '
-                                          f'({distance:.2f} m away) for {cfg.stuck_time_s:g} s'))
+        if self._stuck(now, robot):
+            status = self._give_up(Status(
+                'stuck', f'moved less than {cfg.stuck_progress_m:g} m in {cfg.stuck_time_s:g} s '
+                f'({distance:.2f} m from the goal)'))
             return ReplanReport(now, status, latency, costmap=costmap)
         if found.cells is None:
             since = max(self._last_path_t, self._goal_stamp)
@@ -286,6 +287,15 @@ class BaselineNavigator:
         target = 'the goal' if self._final else 'the nearest reachable cell towards the goal'
         self._status = Status('following', f'following a {len(xy)}-point path to {target}')
         return ReplanReport(now, self._status, latency, path, costmap, self._final)
+
+    def _stuck(self, now: float, robot: np.ndarray) -> bool:
+        """Tell whether the robot stayed within stuck_progress_m for stuck_time_s (Nav2's)."""
+        cfg = self.config
+        if self._checkpoint is None or (np.hypot(*(robot - self._checkpoint[1]))
+                                        >= cfg.stuck_progress_m):
+            self._checkpoint = (now, robot.copy())
+            return False
+        return now - self._checkpoint[0] > cfg.stuck_time_s
 
     def _heights(self, costmap: Costmap, xy: np.ndarray, odom: OdomLike) -> np.ndarray:
         """Return the ground height of the map under each path point (held over gaps)."""
