@@ -11,6 +11,11 @@ The target is the goal's cell when the goal lies on the grid and is free and kno
 cell nearest to the goal. When no path reaches the target, the search has explored everything
 reachable, and the path goes to the explored cell nearest to the goal instead, provided that
 cell is nearer to the goal than the start: the robot gets as close as the map allows.
+
+A robot whose own cell is lethal (a new observation, or inflation reaching under it) may leave
+through lethal cells within ``escape_cells`` of the start, at the highest traversal cost:
+what Nav2 users get from footprint clearing and a recovery; without it the search is over
+before it starts.
 """
 
 from __future__ import annotations
@@ -53,8 +58,12 @@ def _step_costs(cost: np.ndarray, weight: float, allow_unknown: bool,
     return entry
 
 
-def _target(free_known: np.ndarray, goal_rc: Sequence[float]) -> Optional[tuple[int, int]]:
-    """Return the free known cell nearest to the (fractional) goal cell, or None."""
+def _target(free_known: np.ndarray, goal_cell: tuple[int, int],
+            goal_rc: Sequence[float]) -> Optional[tuple[int, int]]:
+    """Return the goal's cell if free and known, else the free known cell nearest to it."""
+    n_rows, n_cols = free_known.shape
+    if 0 <= goal_cell[0] < n_rows and 0 <= goal_cell[1] < n_cols and free_known[goal_cell]:
+        return goal_cell
     rows, cols = np.nonzero(free_known)
     if rows.size == 0:
         return None
@@ -64,7 +73,7 @@ def _target(free_known: np.ndarray, goal_rc: Sequence[float]) -> Optional[tuple[
 
 def search(cost: np.ndarray, start: tuple[int, int], goal_rc: Sequence[float],
            weight: float = 2.0, allow_unknown: bool = True,
-           unknown_cost: float = 0.5) -> SearchResult:
+           unknown_cost: float = 0.5, escape_cells: float = 3.0) -> SearchResult:
     """Search from ``start`` (row, column) towards ``goal_rc`` (fractional row, column).
 
     ``goal_rc`` may lie outside the grid. The start cell itself may be costly (the robot is
@@ -75,11 +84,15 @@ def search(cost: np.ndarray, start: tuple[int, int], goal_rc: Sequence[float],
         return SearchResult(None, None, False, 0, 'start_blocked')
     entry = _step_costs(cost, weight, allow_unknown, unknown_cost)
     free_known = np.isfinite(cost) & np.isfinite(entry)
-    target = _target(free_known, goal_rc)
+    if not np.isfinite(entry[start]):
+        rows, cols = np.ogrid[:n_rows, :n_cols]
+        near = (rows - start[0]) ** 2 + (cols - start[1]) ** 2 <= escape_cells ** 2
+        entry[near & ~np.isfinite(entry)] = 1.0 + weight
+    goal_cell = (int(math.floor(goal_rc[0] + 0.5)), int(math.floor(goal_rc[1] + 0.5)))
+    target = _target(free_known, goal_cell, goal_rc)
     if target is None:
         return SearchResult(None, None, False, 0, 'no_target')
-    goal_r, goal_c = int(math.floor(goal_rc[0] + 0.5)), int(math.floor(goal_rc[1] + 0.5))
-    on_goal = target == (goal_r, goal_c)
+    on_goal = target == goal_cell
     blocked = ~np.isfinite(entry)
     entry_list = entry.tolist()
     blocked_list = blocked.tolist()
