@@ -56,9 +56,9 @@
 
     # --- traversability (grid_map filters) and inflation (Nav2 inflation layer) -----------
     costmap:
-      max_slope_deg: 17.0           # lethal slope: users set 20-25 for a Husky (rated more);
-                                    # tuned on seed 0: at 20 the sim Husky stalled on a 17.7 deg
-                                    # climb (ridge), at 15 ridge and slope had no path
+      max_slope_deg: 20.0           # lethal slope: users set 20-25 for a Husky (rated more);
+                                    # seed 0: 20 reached the most goals (17: slope had no path,
+                                    # 15: ridge and slope had none on the true terrain)
       max_step_m: 0.10              # lethal step: below the 0.13 m clearance, ~0.56 wheel radius
       max_roughness_m: 0.05         # lethal plane-fit residual std
       weight_slope: 0.5             # cost below lethal: weighted mean of the three fractions

@@ -34,7 +34,7 @@ LETHAL = 1.0  # cost of a lethal cell; traversable cells cost [0, 1)
 class CostmapConfig:
     """Thresholds, weights, windows and inflation of the traversability costmap."""
 
-    max_slope_deg: float = 17.0
+    max_slope_deg: float = 20.0
     max_step_m: float = 0.10
     max_roughness_m: float = 0.05
     weight_slope: float = 0.5
