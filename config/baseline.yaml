@@ -48,6 +48,9 @@
     # --- outcomes --------------------------------------------------------------------------
     goal_tolerance: 0.3             # m, goal reached ('reached'), as the planner
     goal_unsafe_cycles: 2           # replans in a row with the observed goal lethal: 'goal_unsafe'
+    goal_check_range: 3.0           # m, ... judged only this near: farther, LiDAR noise, sparse
+                                    # rings and odometry drift make single cells look lethal
+                                    # (seed 0 ridge with robot-like sensing: goal_unsafe at 6.7 m)
     unreachable_time_s: 10.0        # s without a path: 'unreachable'
     stuck_time_s: 20.0              # s within stuck_progress_m of one spot: 'stuck' (Nav2's
     stuck_progress_m: 0.3           # progress checker; the planner's time and distance)

@@ -63,3 +63,19 @@ def test_boxed_in_ends_unreachable_and_standing_still_ends_stuck():
         stuck.on_cloud(np.empty((0, 3)), t)
         reason = stuck.replan(t).status.reason
     assert reason == 'stuck'
+
+
+def test_ground_z_follows_the_seen_ground_and_is_none_where_unseen():
+    nav = _navigator(lambda x, y: 0.2 * x, (3.0, 0.0))  # an 11 deg ramp
+    assert abs(nav.ground_z(2.0, 1.0) - 0.4) < 0.02
+    assert nav.ground_z(30.0, 0.0) is None
+
+
+def test_2d_odometry_fills_only_unseen_cells_so_ground_z_follows_the_scans():
+    nav = _navigator(lambda x, y: 0.2 * x, (3.0, 0.0))
+    nav.on_odom(_odom(2.0, 1.0, 1.5), 1.5, planar=True)  # z 0.145: as if on flat ground
+    nav.replan(1.5)
+    assert abs(nav.ground_z(2.0, 1.0) - 0.4) < 0.02  # the scanned ramp, not odometry's z
+    nav.on_odom(_odom(20.0, 0.0, 2.0), 2.0, planar=True)  # beyond the scans
+    nav.replan(2.0)
+    assert abs(nav.ground_z(20.0, 0.0)) < 0.02  # unseen ground: filled from odometry's z

@@ -195,14 +195,16 @@ def _cmd_soak(args: argparse.Namespace) -> None:
 
 
 def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out: str,
-             plot: str | None, bag: str | None, sim_overrides: dict | None = None) -> dict:
+             plot: str | None, bag: str | None, sim_overrides: dict | None = None,
+             planner: str = 'planner') -> dict:
     from uneven_planner.ros.sim_run import run_sim, SimRun
     out_dir = os.path.dirname(os.path.abspath(out))
     if bag and os.path.exists(bag):
         raise UserError(f'--bag {bag} already exists; rosbag2 writes a new folder')
     run = SimRun(terrain_file=terrain, start=tuple(start), goal=tuple(goal), timeout_s=timeout,
                  use_stability=use_stability, bag_dir=bag,
-                 log_dir=os.path.join(out_dir, 'logs'), sim_overrides=sim_overrides or {})
+                 log_dir=os.path.join(out_dir, 'logs'), sim_overrides=sim_overrides or {},
+                 planner=planner)
     report = run_sim(run)
     write_json(out, report)
     if plot:
@@ -222,11 +224,16 @@ def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out
 def _cmd_sim(args: argparse.Namespace) -> None:
     from uneven_planner.core.terrain_file import load_terrain
     load_terrain(args.terrain)  # a bad file is a one-line error before any process starts
-    sim_overrides = {'odom_2d': True} if args.odom_2d else {}
+    if args.planner == 'baseline' and args.no_stability:
+        raise UserError('--no-stability is an option of the planner, not of the baseline')
+    from uneven_planner.experiments.closed_loop import NOISE_OFF
+    sim_overrides = dict(NOISE_OFF) if args.exact_sensing else {}
+    if args.odom_3d:
+        sim_overrides['odom_2d'] = False
     if args.no_imu:
         sim_overrides['publish_imu'] = False
     _run_sim(args.terrain, args.start, args.goal, args.timeout, not args.no_stability,
-             args.out, args.plot, args.bag, sim_overrides)
+             args.out, args.plot, args.bag, sim_overrides, args.planner)
 
 
 def _cmd_demo(args: argparse.Namespace) -> None:
@@ -351,8 +358,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--out', required=True, metavar='REPORT.json')
     p.add_argument('--plot', default=None, metavar='REPORT.png')
     p.add_argument('--bag', default=None, metavar='DIR', help='record the topics (mcap)')
-    p.add_argument('--odom-2d', action='store_true',
-                   help='the sim publishes 2-D odometry (z, roll, pitch zero) as a real base')
+    p.add_argument('--exact-sensing', action='store_true',
+                   help='no LiDAR noise, no dropped returns, no odometry drift (config/sim.yaml '
+                        'has them on, as on a robot)')
+    p.add_argument('--odom-3d', action='store_true',
+                   help='the sim publishes exact z, roll, pitch in odometry (default: 2-D '
+                        'odometry, z, roll, pitch zero, as a stock Husky)')
+    p.add_argument('--planner', choices=('planner', 'baseline'), default='planner',
+                   help='the node that drives: planner_node (default) or baseline_node, the '
+                        'costmap + A* + pure pursuit baseline (docs/baseline.md)')
     p.add_argument('--no-imu', action='store_true', help='the sim publishes no IMU')
     p.set_defaults(func=_cmd_sim)
 

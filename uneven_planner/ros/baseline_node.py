@@ -20,6 +20,7 @@ callback is logged and commands zero; shutdown (SIGINT / SIGTERM) commands zero.
 
 from __future__ import annotations
 
+from dataclasses import replace
 import functools
 import math
 import signal
@@ -119,6 +120,7 @@ class BaselineNode(Node):
         self._cloud_msg: Optional[PointCloud2] = None
         self._status = Status('no_goal', 'ready')
         self._odom_wall = -math.inf
+        self._z = 0.0  # base_link height over 2-D odometry, from the map (held over gaps)
         self._idle_zero_sent = False
         self._clock_problem: Optional[str] = None
         self._cmd_rate = RateMeter(window=5.0)
@@ -181,10 +183,16 @@ class BaselineNode(Node):
             self.get_logger().error(f'clock mismatch: {problem}')
         self._clock_problem = problem
         source = self._attitude.source
+        planar = self._attitude.planar(state)
         state = self._attitude.complete(state)
+        if planar:  # 2-D odometry: z from the ground the map has seen under the robot
+            ground = self.nav.ground_z(state.x, state.y)
+            if ground is not None:
+                self._z = ground + self.nav.vehicle.base_link_height
+            state = replace(state, z=self._z)
         if self._attitude.source != source:
             self.get_logger().info(f'odometry z, roll, pitch: {SOURCES[self._attitude.source]}')
-        self.nav.on_odom(state, state.stamp)
+        self.nav.on_odom(state, state.stamp, planar)
         self._odom_wall = time.monotonic()
 
     @_guarded('imu callback')

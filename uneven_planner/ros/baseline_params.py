@@ -53,6 +53,8 @@ _NAVIGATOR = {
     'unknown_cost': ('cell cost of unobserved cells when allowed', 0.0, 0.99),
     'goal_tolerance': ('m, goal reached', 0.01, 10.0),
     'goal_unsafe_cycles': ('replans in a row with the goal lethal before goal_unsafe', 1, 100),
+    'goal_check_range': ('m, the goal is judged lethal only this near (dense scans)', 0.1,
+                         50.0),
     'unreachable_time_s': ('s without a path before unreachable', 0.1, 600.0),
     'stuck_time_s': ('s the robot may stay within stuck_progress_m before stuck', 0.1, 600.0),
     'stuck_progress_m': ('m, the robot must move this far every stuck_time_s', 0.01, 10.0),

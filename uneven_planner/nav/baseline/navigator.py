@@ -10,10 +10,11 @@ Statuses (``Status.reason``): the planner's input gate ('no_odom', 'stale_odom',
 'no_cloud'), 'planning' (a goal, no path yet or none this cycle), 'following', 'reached'
 (within ``goal_tolerance``) and the terminal ones of ``nav.gates.TERMINAL``, which end the goal
 with the robot stopped until a new goal: 'goal_unsafe' (the goal's cell, once observed, is
-lethal in ``goal_unsafe_cycles`` replans in a row), 'unreachable' (no path for
-``unreachable_time_s``), 'stuck' (the robot has not moved ``stuck_progress_m`` from where it
-was ``stuck_time_s`` ago: Nav2's SimpleProgressChecker, which lets a path detour away from the
-goal, unlike the planner's distance-to-goal monitor).
+lethal in ``goal_unsafe_cycles`` replans in a row while within ``goal_check_range``, where
+the scans are dense: farther, noise and drift make single cells look lethal), 'unreachable'
+(no path for ``unreachable_time_s``), 'stuck' (the robot has not moved ``stuck_progress_m``
+from where it was ``stuck_time_s`` ago: Nav2's SimpleProgressChecker, which lets a path detour
+away from the goal, unlike the planner's distance-to-goal monitor).
 """
 
 from __future__ import annotations
@@ -34,6 +35,9 @@ from uneven_planner.nav.gates import input_gate, Status
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.pose_history import footprint_points, OdomLike, PoseHistory
 
+GROUND_RADIUS_M = 0.4  # the Husky's footprint, about its wheel base
+GROUND_MIN_CELLS = 5  # observed 0.1 m cells needed for a ground height
+
 
 @dataclass(frozen=True)
 class NavigatorConfig:
@@ -51,6 +55,7 @@ class NavigatorConfig:
     unknown_cost: float = 0.5
     goal_tolerance: float = 0.3
     goal_unsafe_cycles: int = 2
+    goal_check_range: float = 3.0
     unreachable_time_s: float = 10.0
     stuck_time_s: float = 20.0
     stuck_progress_m: float = 0.3
@@ -62,7 +67,7 @@ class NavigatorConfig:
     def __post_init__(self) -> None:
         """Reject settings the loop cannot run with."""
         for name in ('map_cell_size', 'map_keep_radius', 'window_half_size', 'goal_tolerance',
-                     'escape_radius',
+                     'escape_radius', 'goal_check_range',
                      'unreachable_time_s', 'stuck_time_s', 'stuck_progress_m',
                      'odom_timeout_s', 'cloud_timeout_s'):
             value = getattr(self, name)
@@ -102,6 +107,7 @@ class BaselineNavigator:
         self.pursuit = PurePursuit(config.pursuit)
         self._odom: Optional[OdomLike] = None
         self._odom_stamp = -math.inf
+        self._planar = False
         self._cloud_stamp = -math.inf
         self.replans = 0
         self.latencies_ms: list[float] = []
@@ -116,11 +122,38 @@ class BaselineNavigator:
         self._cloud_stamp = max(self._cloud_stamp, float(stamp))
         return hit
 
-    def on_odom(self, state: OdomLike, stamp: float) -> None:
-        """Take the latest odometry (and keep it for clouds in the robot's frames)."""
+    def on_odom(self, state: OdomLike, stamp: float, planar: bool = False) -> None:
+        """Take the latest odometry (and keep it for clouds in the robot's frames).
+
+        ``planar``: 2-D odometry, whose z is :meth:`ground_z`'s and not measured, so the
+        ground under the wheels goes into the map only where no scan has seen it (writing it
+        over scanned cells would hold the height the robot started at, whatever it climbs).
+        """
+        self._planar = planar
         self._odom = state
         self._odom_stamp = float(stamp)
         self.history.add(state, stamp)
+
+    def ground_z(self, x: float, y: float) -> Optional[float]:
+        """Return the map's median height under the footprint at (x, y), None if unseen.
+
+        2-D odometry carries no z; this is what the baseline stands on instead (the planner
+        takes its z from the pose model on its fitted patch). The cells under the robot were
+        seen from earlier poses, so the height follows the ground as the robot climbs.
+        """
+        cells = self.map.points((x, y), GROUND_RADIUS_M)
+        if len(cells) < GROUND_MIN_CELLS:
+            return None
+        return float(np.median(cells[:, 2]))
+
+    def _unseen(self, points: np.ndarray) -> np.ndarray:
+        """Return the points whose map cells hold no height yet."""
+        size = self.map.cell_size
+        reach = float(np.max(np.hypot(*(points[:, :2] - points[:, :2].mean(axis=0)).T)))
+        seen = self.map.points(points[:, :2].mean(axis=0), reach + size)
+        known = set(map(tuple, np.floor(seen[:, :2] / size).astype(np.int64).tolist()))
+        cells = np.floor(points[:, :2] / size).astype(np.int64).tolist()
+        return points[[tuple(c) not in known for c in cells]]
 
     def set_goal(self, xy: Sequence[float], stamp: float) -> bool:
         """Set the goal (odom x, y); False for the current goal sent again (kept as is)."""
@@ -229,14 +262,17 @@ class BaselineNavigator:
         started = self._clock()
         self.map.prune(robot)
         if cfg.footprint_points:
-            self.map.add(footprint_points(odom, self.vehicle, cfg.map_cell_size),
-                         self._odom_stamp)
+            footprint = footprint_points(odom, self.vehicle, cfg.map_cell_size)
+            if self._planar:
+                footprint = self._unseen(footprint)
+            self.map.add(footprint, self._odom_stamp)
         half = cfg.window_half_size
         points = self.map.points(robot, half * math.sqrt(2.0))
         costmap = traversability(rasterize(points, robot, half, cfg.map_cell_size),
                                  cfg.costmap)
         goal_cost = costmap.cost_at(*self.goal)
-        self._unsafe_count = self._unsafe_count + 1 if goal_cost >= LETHAL else 0
+        judged = goal_cost >= LETHAL and distance <= cfg.goal_check_range
+        self._unsafe_count = self._unsafe_count + 1 if judged else 0
         coarse_cost, coarse = downsample(costmap, cfg.plan_downsample)
         start = coarse.index(*robot)
         goal_rc = ((self.goal[1] - coarse.origin[1]) / coarse.cell,
