@@ -116,10 +116,10 @@ def test_drives_to_a_close_goal_and_drops_a_malformed_cloud(run):
     spin_until(lambda: seen['truth'] and any(d.get('ready') == 'true' for d in seen['diag']),
                STARTUP_S)
     bad = _malformed_cloud()
-    for _ in range(20):  # the sim's own clouds may supersede one before the map takes it
+    for _ in range(3):  # dropped on arrival: the sim's own clouds cannot supersede it
         cloud_pub.publish(bad)
-        spin_until(lambda: True, 1.0)
-        time.sleep(0.05)
+        end = time.monotonic() + 0.3
+        spin_until(lambda: time.monotonic() > end, 2.0)
     spin_until(lambda: int(seen['diag'][-1].get('clouds_dropped', 0)) > 0, 5.0)
     goal = PoseStamped()
     goal.header.frame_id = 'odom'

@@ -7,7 +7,8 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 from uneven_planner.nav import cloud_codec
-from uneven_planner.nav.cloud_codec import CloudError, CloudField, decode_xyz, encode_xyz
+from uneven_planner.nav.cloud_codec import check_layout, CloudError, CloudField, decode_xyz
+from uneven_planner.nav.cloud_codec import encode_xyz
 
 CODES = {1: 'i1', 2: 'u1', 3: 'i2', 4: 'u2', 5: 'i4', 6: 'u4', 7: 'f4', 8: 'f8'}
 
@@ -117,6 +118,20 @@ def test_malformed_clouds_raise_with_kind(fields, point_step, width, height, row
         decode_xyz(layouts[fields], point_step, row_step, width, height, False, bytes(size))
     assert error.value.kind == kind
     assert isinstance(error.value, ValueError) and str(error.value)
+    with pytest.raises(CloudError) as early:  # what a subscription callback checks
+        check_layout(layouts[fields], point_step, row_step, width, height, bytes(size))
+    assert early.value.kind == kind
+
+
+def test_the_layout_check_passes_a_well_formed_cloud_without_reading_its_values():
+    points = np.full((4, 3), np.nan)
+    fields, point_step, row_step, data = encode_xyz(points)
+    layout = check_layout(fields, point_step, row_step, 4, 1, data)
+    assert (layout.width, layout.height, layout.point_step) == (4, 1, 12)
+    assert layout.xyz == {'x': (0, 7), 'y': (4, 7), 'z': (8, 7)}
+    with pytest.raises(CloudError) as error:  # the values are judged when decoded
+        decode_xyz(fields, point_step, row_step, 4, 1, False, data)
+    assert error.value.kind == 'no_finite'
 
 
 def test_too_large_is_refused_before_reading():

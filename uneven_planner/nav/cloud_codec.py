@@ -106,18 +106,23 @@ def _checked_fields(fields: Sequence[Any], point_step: int) -> dict[str, tuple[i
     return layout
 
 
-def decode_xyz(fields: Sequence[Any], point_step: int, row_step: int, width: int,
-               height: int, is_bigendian: bool, data: Any,
-               max_points: int = DEFAULT_MAX_POINTS) -> np.ndarray:
-    """Return the finite x, y, z of a PointCloud2 as an (M, 3) float64 array.
+@dataclass(frozen=True)
+class CloudLayout:
+    """A PointCloud2's checked sizes and x, y, z fields: ``{axis: (offset, datatype)}``."""
 
-    ``data`` is any buffer (bytes, bytearray, memoryview, ``array.array('B')``). Padding
-    inside a point and at the end of a row is skipped; extra fields (intensity, ring, ...) are
-    ignored; rows with a NaN or infinite coordinate are dropped (organised clouds mark missing
-    returns that way), and so are rows with a coordinate beyond ``MAX_COORDINATE`` or below
-    ``MIN_COORDINATE`` in magnitude; if those are most of the finite rows the cloud is
-    byte-swapped data and rejected (kind 'implausible'). Raises :class:`CloudError` when the
-    message cannot be decoded.
+    point_step: int
+    row_step: int
+    width: int
+    height: int
+    xyz: dict[str, tuple[int, int]]
+
+
+def check_layout(fields: Sequence[Any], point_step: int, row_step: int, width: int,
+                 height: int, data: Any, max_points: int = DEFAULT_MAX_POINTS) -> CloudLayout:
+    """Check a PointCloud2's fields and sizes against its buffer without reading the points.
+
+    Cheap (no pass over the data), so a subscription callback can drop a malformed cloud at
+    once, before it supersedes a good one waiting for the map. Raises :class:`CloudError`.
     """
     point_step = _as_int(point_step, 'point_step')
     row_step = _as_int(row_step, 'row_step')
@@ -136,14 +141,40 @@ def decode_xyz(fields: Sequence[Any], point_step: int, row_step: int, width: int
     if row_step < width * point_step:
         raise CloudError(
             'bad_size', f'row_step {row_step} < width {width} * point_step {point_step}')
-    try:
-        buffer = memoryview(data).cast('B')
-    except TypeError as error:
-        raise CloudError('bad_size', f'data is not a byte buffer: {error}') from error
-    if buffer.nbytes != height * row_step:
+    nbytes = _buffer(data).nbytes
+    if nbytes != height * row_step:
         raise CloudError(
             'bad_size',
-            f'data has {buffer.nbytes} bytes, expected height {height} * row_step {row_step}')
+            f'data has {nbytes} bytes, expected height {height} * row_step {row_step}')
+    return CloudLayout(point_step, row_step, width, height,
+                       {axis: layout[axis] for axis in 'xyz'})
+
+
+def _buffer(data: Any) -> memoryview:
+    """Return ``data`` as a flat byte memoryview, or raise ``CloudError('bad_size')``."""
+    try:
+        return memoryview(data).cast('B')
+    except TypeError as error:
+        raise CloudError('bad_size', f'data is not a byte buffer: {error}') from error
+
+
+def decode_xyz(fields: Sequence[Any], point_step: int, row_step: int, width: int,
+               height: int, is_bigendian: bool, data: Any,
+               max_points: int = DEFAULT_MAX_POINTS) -> np.ndarray:
+    """Return the finite x, y, z of a PointCloud2 as an (M, 3) float64 array.
+
+    ``data`` is any buffer (bytes, bytearray, memoryview, ``array.array('B')``). Padding
+    inside a point and at the end of a row is skipped; extra fields (intensity, ring, ...) are
+    ignored; rows with a NaN or infinite coordinate are dropped (organised clouds mark missing
+    returns that way), and so are rows with a coordinate beyond ``MAX_COORDINATE`` or below
+    ``MIN_COORDINATE`` in magnitude; if those are most of the finite rows the cloud is
+    byte-swapped data and rejected (kind 'implausible'). Raises :class:`CloudError` when the
+    message cannot be decoded (:func:`check_layout` first, then the values).
+    """
+    checked = check_layout(fields, point_step, row_step, width, height, data, max_points)
+    point_step, row_step = checked.point_step, checked.row_step
+    width, height, layout = checked.width, checked.height, checked.xyz
+    buffer = _buffer(data)
     order = '>' if is_bigendian else '<'
     dtype = np.dtype({
         'names': ['x', 'y', 'z'],

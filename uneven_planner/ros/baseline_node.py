@@ -45,12 +45,13 @@ from sensor_msgs.msg import Imu, PointCloud2
 from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
 from uneven_planner.nav.baseline.navigator import BaselineNavigator, ReplanReport
 from uneven_planner.nav.cloud_codec import CloudError
+from uneven_planner.nav.cycle_clock import cycle_due
 from uneven_planner.nav.gates import Status
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.ros import diagnostics
 from uneven_planner.ros.baseline_params import build_settings, NODE_NAME, PARAMETERS
 from uneven_planner.ros.baseline_params import unknown_names, usage
-from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
+from uneven_planner.ros.conversions import check_cloud, cloud_to_xyz, imu_to_sample, make_twist
 from uneven_planner.ros.conversions import make_twist_stamped, odometry_to_state, path_msg
 from uneven_planner.ros.conversions import pose_stamped_to_xy, sec_to_stamp, stamp_to_sec
 from uneven_planner.ros.frames import Frames
@@ -156,11 +157,18 @@ class BaselineNode(Node):
 
     @_guarded('cloud callback')
     def _on_cloud(self, msg: PointCloud2) -> None:
-        """Keep only the newest cloud; the map timer processes it."""
+        """Keep only the newest well-formed cloud; the map timer processes it."""
+        self._counts['clouds'] += 1
+        try:
+            check_cloud(msg, max_points=self._p['max_cloud_points'])
+        except CloudError as error:  # dropped here, so it cannot supersede a good cloud
+            self._counts['clouds_dropped'] += 1
+            self._warn(f'cloud_{error.kind}', f'dropped malformed cloud ({error.kind}): '
+                       f'{error}')
+            return
         if self._cloud_msg is not None:
             self._counts['clouds_superseded'] += 1
         self._cloud_msg = msg
-        self._counts['clouds'] += 1
 
     @_guarded('odometry callback')
     def _on_odom(self, msg: Odometry) -> None:
@@ -273,9 +281,10 @@ class BaselineNode(Node):
             self._warn('clock_back', 'the clock jumped back: cleared the map and every stamp')
             self._last_replan_t = -math.inf
         self._last_now = now
-        if now - self._last_replan_t < self._p['replan_period_s']:
+        start = cycle_due(self._last_replan_t, now, self._p['replan_period_s'])
+        if start is None:
             return
-        self._last_replan_t = now
+        self._last_replan_t = start
         report = self.nav.replan(now)
         if report.latency_s > 0.0:
             self._last_report = report

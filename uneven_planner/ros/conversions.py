@@ -19,13 +19,14 @@ import numpy as np
 from sensor_msgs.msg import Imu, PointCloud2, PointField
 
 from uneven_planner.nav.attitude import ImuSample
-from uneven_planner.nav.cloud_codec import CloudError, decode_xyz, DEFAULT_MAX_POINTS, encode_xyz
+from uneven_planner.nav.cloud_codec import check_layout, CloudError, decode_xyz, DEFAULT_MAX_POINTS
+from uneven_planner.nav.cloud_codec import encode_xyz
 from uneven_planner.nav.odometry import OdomState
 from uneven_planner.nav.transforms import matrix_to_rpy, quat_to_matrix, rpy_to_quat
 from uneven_planner.nav.transforms import validate_quaternion
 
 __all__ = [
-    'CloudError', 'OdomState', 'cloud_to_xyz', 'xyz_to_cloud', 'odometry_to_state',
+    'CloudError', 'OdomState', 'check_cloud', 'cloud_to_xyz', 'xyz_to_cloud', 'odometry_to_state',
     'make_odometry', 'pose_stamped_to_xy', 'twist_to_vw', 'twist_stamped_to_vw', 'make_twist',
     'make_twist_stamped', 'stamp_to_sec', 'sec_to_stamp', 'path_msg', 'imu_to_sample',
     'make_imu',
@@ -52,6 +53,12 @@ def cloud_to_xyz(msg: PointCloud2, max_points: int = DEFAULT_MAX_POINTS) -> np.n
     """Return the finite x, y, z of a PointCloud2 as (M, 3) float64; raise CloudError."""
     return decode_xyz(msg.fields, msg.point_step, msg.row_step, msg.width, msg.height,
                       msg.is_bigendian, msg.data, max_points=max_points)
+
+
+def check_cloud(msg: PointCloud2, max_points: int = DEFAULT_MAX_POINTS) -> None:
+    """Check a PointCloud2's fields and sizes without reading its points; raise CloudError."""
+    check_layout(msg.fields, msg.point_step, msg.row_step, msg.width, msg.height, msg.data,
+                 max_points=max_points)
 
 
 def xyz_to_cloud(points: np.ndarray, frame_id: str, stamp: Time) -> PointCloud2:

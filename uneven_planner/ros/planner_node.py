@@ -70,11 +70,12 @@ from std_srvs.srv import Trigger
 from uneven_planner.core.planner import Planner
 from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
 from uneven_planner.nav.cloud_codec import CloudError
+from uneven_planner.nav.cycle_clock import cycle_due
 from uneven_planner.nav.receding_horizon import CycleReport, RecedingHorizonPlanner, Status
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.nav.warm_up import warm_up
 from uneven_planner.ros import diagnostics, markers
-from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
+from uneven_planner.ros.conversions import check_cloud, cloud_to_xyz, imu_to_sample, make_twist
 from uneven_planner.ros.conversions import make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
@@ -470,14 +471,23 @@ class PlannerNode(LifecycleNode):
 
     @_guarded('cloud callback')
     def _on_cloud(self, msg: PointCloud2) -> None:
-        """Keep only the newest cloud; the map timer processes it."""
+        """Keep only the newest well-formed cloud; the map timer processes it."""
         if not self._active:
             return
+        try:
+            check_cloud(msg, max_points=self._p['max_cloud_points'])
+        except CloudError as error:  # dropped here, so it cannot supersede a good cloud
+            with self._cloud_lock:
+                self._counts['clouds'] += 1
+                self._counts['clouds_dropped'] += 1
+            self._warn(f'cloud_{error.kind}', f'dropped malformed cloud ({error.kind}): '
+                       f'{error}')
+            return
         with self._cloud_lock:
+            self._counts['clouds'] += 1
             if self._cloud_msg is not None:
                 self._counts['clouds_superseded'] += 1
             self._cloud_msg = msg
-            self._counts['clouds'] += 1
 
     @_guarded('odometry callback')
     def _on_odom(self, msg: Odometry) -> None:
@@ -726,8 +736,9 @@ class PlannerNode(LifecycleNode):
                 moved = self.frames.follow(self._world_goal, self.rh.goal)
                 if moved is not None:
                     self.rh.set_goal(moved, now)  # re-plans from the reference, no stop
-                if now - last_cycle >= self._p['replan_period_s']:
-                    last_cycle = now
+                start = cycle_due(last_cycle, now, self._p['replan_period_s'])
+                if start is not None:
+                    last_cycle = start
                     self._after_cycle(self.rh.cycle(now))
             except Exception as error:  # noqa: B902 - the node must survive any input
                 if self._thread_stop.is_set():
