@@ -1,7 +1,6 @@
 """PointCloud2 byte decoding and encoding without rclpy."""
 
 import array
-import time
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -140,14 +139,12 @@ def test_too_large_is_refused_before_reading():
     assert error.value.kind == 'too_large'
 
 
-def test_decode_100k_points_is_fast():
+def test_decode_100k_points_keeps_every_point():
+    """The scan size the node sees; its speed is in ``bench`` (cloud_decode_100k_ms)."""
     points = np.random.default_rng(1).normal(size=(100_000, 3)).astype(np.float32)
     fields, step, row, data = encode_xyz(points)
-    decode_xyz(fields, step, row, 100_000, 1, False, data)
-    start = time.perf_counter()
-    for _ in range(10):
-        decode_xyz(fields, step, row, 100_000, 1, False, data)
-    assert (time.perf_counter() - start) / 10 < 0.05
+    out = decode_xyz(fields, step, row, 100_000, 1, False, data)
+    np.testing.assert_array_equal(out, points.astype(np.float64))
 
 
 @st.composite

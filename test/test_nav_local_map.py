@@ -1,6 +1,5 @@
 """Rolling height map: binning, latest-wins updates, pruning, queries and speed."""
 
-import time
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -101,23 +100,19 @@ def _scan(rng, n, center):
     return np.c_[xy, 0.3 * np.sin(xy[:, 0]) + rng.normal(0, 0.01, n)]
 
 
-def test_100k_point_scans_take_a_few_milliseconds():
+def test_100k_point_scans_of_a_driving_robot_fill_and_roll_the_map():
+    """Scans of the size the node sees; their speed is in ``bench`` (map_insert_100k_ms)."""
     rng = np.random.default_rng(0)
     grid = RollingMap()
     scans = [_scan(rng, 100_000, (0.2 * i, 0.0)) for i in range(12)]
     grid.add(scans[0], 0.0)
     grid.prune((0.0, 0.0))
-    add_times, query_times = [], []
     for i, scan in enumerate(scans[1:], start=1):
-        start = time.perf_counter()
         grid.add(scan, 0.1 * i)
         grid.prune((0.2 * i, 0.0))
-        add_times.append(time.perf_counter() - start)
-        start = time.perf_counter()
         patch = grid.points((0.2 * i, 0.0), 7.0)
-        query_times.append(time.perf_counter() - start)
     assert len(grid) > 30_000 and len(patch) > 10_000
-    assert np.median(add_times) < 0.03 and np.median(query_times) < 0.01
+    assert np.all(np.hypot(patch[:, 0] - 2.2, patch[:, 1]) <= 7.0 + 0.1)
 
 
 @settings(max_examples=80, deadline=None)

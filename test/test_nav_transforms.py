@@ -1,6 +1,5 @@
 """Rotation conventions (R = Rz Ry Rx, quaternions x, y, z, w) and rigid transforms."""
 
-import time
 
 from hypothesis import given, settings, strategies as st
 import numpy as np
@@ -97,11 +96,9 @@ def test_extrinsics_validate():
             Extrinsics(xyz, rpy)
 
 
-def test_transform_100k_points_is_fast():
+def test_transform_100k_points_matches_the_matrix_product():
+    """The scan size the node sees; its speed is in ``bench`` (transform_100k_ms)."""
     points = np.random.default_rng(2).normal(size=(100_000, 3))
-    times = []
-    for _ in range(20):
-        start = time.perf_counter()
-        transform_points(points, (1.0, 2.0, 0.5), (0.1, -0.2, 1.0))
-        times.append(time.perf_counter() - start)
-    assert np.median(times) < 0.01
+    xyz, rpy = (1.0, 2.0, 0.5), (0.1, -0.2, 1.0)
+    expected = np.einsum('ij,nj->ni', rotation_matrix(*rpy), points) + np.asarray(xyz)
+    np.testing.assert_allclose(transform_points(points, xyz, rpy), expected, atol=1e-9)

@@ -22,6 +22,9 @@ from uneven_planner.core.planner import PlannerConfig
 from uneven_planner.core.terrain_fit import bench_terrain_fit
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.experiments.planning import compiled_planner, plan_query, Query
+from uneven_planner.nav.cloud_codec import decode_xyz, encode_xyz
+from uneven_planner.nav.local_map import RollingMap
+from uneven_planner.nav.transforms import transform_points
 from uneven_planner.sim.terrains import make_terrain
 
 PLAN_QUERY = Query(start=(-3.5, 0.0), goal=(3.5, 0.0), center=(0.0, 0.0))
@@ -99,6 +102,54 @@ def bench_plans(repeats: int = 5) -> dict:
     return out
 
 
+def _wall_ms(fn: Callable[[], object], repeats: int) -> float:
+    """Median wall ms of ``repeats`` calls of a NumPy function, after one untimed call."""
+    fn()
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        fn()
+        times.append(1e3 * (time.perf_counter() - start))
+    return float(np.median(times))
+
+
+def bench_sensing(repeats: int = 20) -> dict:
+    """The node's per-scan work on 100k points: decode, transform, map insert, patch query.
+
+    Also one simulated LiDAR scan (the sim's 16 x 180 rays on flat ground), whose cost the
+    simulator pays on the same cores in closed-loop runs.
+    """
+    from uneven_planner.core.terrain_file import TerrainGrid
+    from uneven_planner.sim.lidar import Lidar
+    from uneven_planner.sim.world import HuskyWorld
+    rng = np.random.default_rng(0)
+    r, a = 6.0 * np.sqrt(rng.random(100_000)), rng.uniform(-np.pi, np.pi, 100_000)
+    points = np.c_[r * np.cos(a), r * np.sin(a), 0.3 * np.sin(r * np.cos(a))]
+    fields, step, row, data = encode_xyz(points.astype(np.float32))
+    grid = RollingMap()
+    shift = iter(range(1 << 30))
+
+    def insert() -> None:
+        offset = 0.2 * next(shift)  # a robot driving on: every scan lands partly on new cells
+        grid.add(points + (offset, 0.0, 0.0), float(offset))
+        grid.prune((offset, 0.0))
+
+    out = {
+        'cloud_decode_100k_ms': _wall_ms(
+            lambda: decode_xyz(fields, step, row, 100_000, 1, False, data), repeats),
+        'transform_100k_ms': _wall_ms(
+            lambda: transform_points(points, (1.0, 2.0, 0.5), (0.1, -0.2, 1.0)), repeats),
+        'map_insert_100k_ms': _wall_ms(insert, repeats),
+    }
+    robot = (0.2 * repeats, 0.0)  # where the last insert left the robot
+    out['map_patch_query_ms'] = _wall_ms(lambda: grid.points(robot, 7.0), repeats)
+    with HuskyWorld(TerrainGrid.centered(np.zeros((201, 201)), 0.1)) as world:
+        world.settle(0.0, 0.0, 0.4)
+        lidar = Lidar()
+        out['lidar_scan_ms'] = _wall_ms(lambda: lidar.scan(world), max(3, repeats // 4))
+    return out
+
+
 def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
     """All figures of DESIGN.md's ``bench`` plus the machine they were measured on.
 
@@ -130,5 +181,6 @@ def run_bench(repeats: int = 20, plan_repeats: int = 5) -> dict:
         figures = result if model == planner_model else bench_pose(repeats, model=model)
         for key in ('pose_100_ms', 'pose_10000_ms', 'pose_vjp_100_ms'):
             result[f'{key[:-3]}_{model}_ms'] = figures[key]
+    result.update(bench_sensing(repeats))
     result.update(bench_plans(plan_repeats))
     return result
