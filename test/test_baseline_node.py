@@ -29,7 +29,7 @@ pytestmark = pytest.mark.slow
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 GOAL = (2.5, 0.5)
-STARTUP_S = 40.0  # rclpy, PyBullet and the heightfield on a busy 2-core box
+STARTUP_S = 90.0  # rclpy, PyBullet and the heightfield on a busy 2-core box, cold caches
 
 
 def _malformed_cloud():
@@ -116,11 +116,14 @@ def test_drives_to_a_close_goal_and_drops_a_malformed_cloud(run):
     spin_until(lambda: seen['truth'] and any(d.get('ready') == 'true' for d in seen['diag']),
                STARTUP_S)
     bad = _malformed_cloud()
-    for _ in range(3):  # dropped on arrival: the sim's own clouds cannot supersede it
+    deadline = time.monotonic() + 20.0
+    # Dropped on arrival (the sim's own clouds cannot supersede it); resent until counted,
+    # since best-effort clouds sent before discovery has matched this publisher are lost.
+    while int(seen['diag'][-1].get('clouds_dropped', 0)) == 0:
+        assert time.monotonic() < deadline, 'no malformed cloud was counted as dropped'
         cloud_pub.publish(bad)
         end = time.monotonic() + 0.3
         spin_until(lambda: time.monotonic() > end, 2.0)
-    spin_until(lambda: int(seen['diag'][-1].get('clouds_dropped', 0)) > 0, 5.0)
     goal = PoseStamped()
     goal.header.frame_id = 'odom'
     goal.pose.position.x, goal.pose.position.y = GOAL
