@@ -359,7 +359,8 @@ def test_parameters_change_at_run_time_and_read_only_ones_refuse(harness):
     assert h.spin(20.0, until=h.moving), h.diags[-1]
     result, = h.set_parameters(tracking__v_max=0.15)
     assert result.successful, result.reason
-    h.spin(1.0)
+    # Applied before the next cycle, then the tracker brakes at its deceleration limit.
+    assert h.spin(10.0, until=lambda: abs(h.cmds[-1][1].linear.x) <= 0.15 + 1e-9), h.diags[-1]
     start = len(h.cmds)
     h.spin(2.0)
     speeds = [abs(m.linear.x) for _, m in h.cmds[start:]]

@@ -109,14 +109,19 @@ def test_odom_drifts_from_the_ground_truth_while_driving(tmp_path):
             sim.spin_until(lambda: sim.odom and sim.truth, STARTUP_S)
             pub = sim.node.create_publisher(Twist, 'cmd_vel', 10)
             sim.spin_until(lambda: pub.get_subscription_count() > 0, 10.0)
-            t0 = sim.sim_time()
-            while sim.sim_time() < t0 + 4.0:
+
+            def distance_driven():
+                track = np.array([(m.pose.pose.position.x, m.pose.pose.position.y)
+                                  for m in sim.truth])
+                return float(np.sum(np.hypot(*np.diff(track, axis=0).T)))
+
+            t0 = sim.sim_time()  # 4 s of sim time at least, longer if a busy CPU starved it
+            while (sim.sim_time() < t0 + 4.0
+                   or (distance_driven() < 2.0 and sim.sim_time() < t0 + 20.0)):
                 pub.publish(conversions.make_twist(0.8, 0.2))
                 sim.spin_for(0.05)
             state, exact = odom_and_truth(sim)
-            track = np.array([(m.pose.pose.position.x, m.pose.pose.position.y)
-                              for m in sim.truth])
-            driven = float(np.sum(np.hypot(*np.diff(track, axis=0).T)))
+            driven = distance_driven()
             assert driven > 1.5
             yaw_error = math.degrees(state.yaw - exact.yaw)
             assert abs(yaw_error) == pytest.approx(0.5 * driven, rel=0.25)
