@@ -1,4 +1,4 @@
-"""Rolling height map: binning, latest-wins updates, pruning, queries and speed."""
+"""Rolling height map: binning, latest-wins updates, pruning and queries."""
 
 
 from hypothesis import given, settings, strategies as st

@@ -7,6 +7,7 @@ These machines are noisy: compare figures from one run, not across runs.
 
 from __future__ import annotations
 
+import itertools
 import os
 import platform
 import time
@@ -127,12 +128,13 @@ def bench_sensing(repeats: int = 20) -> dict:
     points = np.c_[r * np.cos(a), r * np.sin(a), 0.3 * np.sin(r * np.cos(a))]
     fields, step, row, data = encode_xyz(points.astype(np.float32))
     grid = RollingMap()
-    shift = iter(range(1 << 30))
+    steps = itertools.count()
+    robot = [0.0, 0.0]  # where the last insert left the robot
 
     def insert() -> None:
-        offset = 0.2 * next(shift)  # a robot driving on: every scan lands partly on new cells
-        grid.add(points + (offset, 0.0, 0.0), float(offset))
-        grid.prune((offset, 0.0))
+        robot[0] = 0.2 * next(steps)  # a robot driving on: every scan lands partly on new cells
+        grid.add(points + (robot[0], 0.0, 0.0), robot[0])
+        grid.prune(robot)
 
     out = {
         'cloud_decode_100k_ms': _wall_ms(
@@ -141,7 +143,6 @@ def bench_sensing(repeats: int = 20) -> dict:
             lambda: transform_points(points, (1.0, 2.0, 0.5), (0.1, -0.2, 1.0)), repeats),
         'map_insert_100k_ms': _wall_ms(insert, repeats),
     }
-    robot = (0.2 * repeats, 0.0)  # where the last insert left the robot
     out['map_patch_query_ms'] = _wall_ms(lambda: grid.points(robot, 7.0), repeats)
     with HuskyWorld(TerrainGrid.centered(np.zeros((201, 201)), 0.1)) as world:
         world.settle(0.0, 0.0, 0.4)
