@@ -59,6 +59,15 @@
     max_attitude_deg: 30.0          # largest predicted roll / pitch ahead ('unsafe')
     max_misfit_m: 0.15              # m, largest terrain-model misfit to observed ground
                                     # around a plan or a goal ('unsafe', 'goal_unsafe')
+    hidden_drop_check: true         # refuse plans onto hidden drops ('unsafe'): ground in the
+                                    # LiDAR's view never hit, beside ground below the model
+    view_cell: 0.2                  # m, cells of the grid recording the LiDAR's view
+    view_min_range: 2.6             # m, ground nearer than this is in the blind disc
+    view_max_range: 4.5             # m, ground farther than this is not counted as in view
+    view_sweep: 1.0                 # m, range change in view after which an empty cell is
+                                    # hidden (the rings have crossed it)
+    hidden_drop_m: 0.2              # m, hidden cells are a drop where observed ground within
+    hidden_drop_radius: 1.5         # this many m lies hidden_drop_m below the terrain model
 
     # --- re-planning ---------------------------------------------------------------------
     replan_lead_s: 0.3              # s, least lead: a new plan takes over this long after its

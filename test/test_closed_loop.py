@@ -66,11 +66,6 @@ def _pit_terrain(path, radius=1.6, depth=1.2):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(reason='known gap: the near wall of a pit is hidden from the LiDAR (occluded '
-                   'by the rim, then inside its 2 m blind disc), the 0.5 m coverage cells '
-                   'straddle the rim and the fit smooths the drop, so the robot can still '
-                   'plan over the edge; it then names the outcome goal_unsafe, too late',
-                   strict=False)
 def test_goal_in_a_steep_pit_stops_at_its_rim_with_a_named_outcome(tmp_path):
     from uneven_planner.ros.sim_run import run_sim, SimRun
     terrain = tmp_path / 'pit.npz'

@@ -639,3 +639,28 @@ def test_a_wall_the_fit_smooths_over_is_refused():
     assert report.status.reason == 'unsafe' and not report.planned
     assert 'misses the observed ground' in report.status.message
     assert rh.command(1.0)[:2] == (0.0, 0.0)
+
+
+@pytest.mark.parametrize('check', [True, False])
+def test_a_plan_over_a_hidden_drop_is_refused(check):
+    # A pit's near wall the LiDAR never hit although the robot drove towards it, beside its
+    # far wall's returns a metre down; the misfit check is off, so only occlusion stops it.
+    xs = np.arange(-12.0, 12.0, 0.1) + 0.05
+    gx, gy = np.meshgrid(xs, xs)
+    hole = (gx > -1.6) & (gx < 0.6) & (np.abs(gy) < 1.6)
+    low = np.where((gx >= 0.6) & (gx < 1.2) & (np.abs(gy) < 1.6), -1.0, 0.0)
+    cloud = np.column_stack([gx[~hole], gy[~hole], low[~hole]])
+    rh = make_rh(max_misfit_m=5.0, hidden_drop_check=check)
+    rh.set_goal((3.0, 0.0), 0.0)
+    for i, x in enumerate(np.arange(-6.0, -3.1, 0.4)):
+        now = 1.0 + 0.5 * i
+        rh.on_odom(State(x, 0.0), now)
+        rh.on_cloud(cloud, now)
+        report = rh.cycle(now)
+    if check:
+        assert report.status.reason == 'unsafe' and report.hidden_drop_cells > 20
+        assert 'hidden drop ahead' in report.status.message
+        assert rh.command(now)[:2] == (0.0, 0.0)
+    else:
+        assert report.hidden_drop_cells == 0
+        assert 'hidden drop' not in report.status.message

@@ -6,9 +6,10 @@ even where the ground is well observed; coverage is therefore measured on coarse
 ``goal_check_radius`` around a local goal ``min_goal_coverage``.
 
 The same cells hold the terrain model's misfit (``add_misfit``): the largest distance between
-an observed point and the fitted surface. The Fourier patch cannot follow a steep wall or a
-step, and there its margins and residuals are those of a gentle slope; where the misfit is
-large the model is not to be trusted, whatever it says.
+an observed point and the fitted surface (``model_residual`` is its signed form). The
+Fourier patch cannot follow a steep wall or a step, and there its margins and residuals are
+those of a gentle slope; where the misfit is large the model is not to be trusted, whatever
+it says.
 """
 
 from __future__ import annotations
@@ -99,11 +100,14 @@ class CoverageGrid:
         return hits / disc.sum()
 
 
-def model_misfit(terrain: Any, points: np.ndarray) -> np.ndarray:
-    """|z - f(x, y)| of (M, 3) points against a fitted FourierTerrain, in NumPy (any M)."""
+def model_residual(terrain: Any, points: np.ndarray) -> np.ndarray:
+    """Return z - f(x, y) of (M, 3) points against a fitted FourierTerrain's series (NumPy).
+
+    Negative where the observed ground lies below the model.
+    """
     points = np.asarray(points, dtype=float)
     center = np.asarray(terrain.center, dtype=float)
     uv = points[:, :2] - center
     z = (np.cos(uv @ np.asarray(terrain.cos_freqs, dtype=float).T) @ np.asarray(terrain.a)
          + np.sin(uv @ np.asarray(terrain.sin_freqs, dtype=float).T) @ np.asarray(terrain.b))
-    return np.abs(points[:, 2] - z)
+    return points[:, 2] - z

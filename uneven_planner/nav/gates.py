@@ -6,8 +6,10 @@ missing inputs, a reached or given-up goal, and a plan that fails its checks all
 next ``safety_horizon_s`` (all of it for a plan to the goal) its smallest tip-over margin is
 at least ``min_tipover_deg``, its four-wheel residual at most ``max_residual_m``, its
 predicted roll and pitch at most ``max_attitude_deg`` (the grade the base can hold) and the
-terrain model's misfit to the observed points around its path at most ``max_misfit_m``. A
-kept plan is checked again, from the present on, against every new terrain fit.
+terrain model's misfit to the observed points around its path at most ``max_misfit_m``, and
+its footprint meets no hidden drop (``nav.occlusion``: ground the LiDAR had in view but never
+hit, beside observed ground well below the model). A kept plan is checked again, from the
+present on, against every new terrain fit.
 """
 
 from __future__ import annotations
@@ -121,6 +123,22 @@ def check_misfit(misfit_m: float, max_misfit_m: float, what: str = 'ahead') -> O
                       f'{100 * misfit_m:.0f} cm {what} (limit {100 * max_misfit_m:g} cm): '
                       'too steep or rough for it')
     return None
+
+
+def check_hidden_drop(hits: np.ndarray, pos: np.ndarray, depth_m: float, drop_m: float,
+                      what: str = 'ahead') -> Optional[Status]:
+    """Return 'unsafe' where a footprint at one of the positions meets a hidden drop, or None.
+
+    ``hits`` tells which of the (M, 2) positions ``pos`` meet one; ``depth_m`` is how far
+    below the terrain model the observed ground beside the drop lies (limit ``drop_m``).
+    """
+    hits = np.asarray(hits, dtype=bool)
+    if not hits.any():
+        return None
+    x, y = np.asarray(pos, dtype=float)[int(np.argmax(hits)), :2]
+    return Status('unsafe', f'hidden drop ahead {what} at ({x:.2f}, {y:.2f}): ground the '
+                  'LiDAR had in view but never hit, beside observed ground '
+                  f'{100 * depth_m:.0f} cm below the terrain model (limit {100 * drop_m:g} cm)')
 
 
 def check_result(result: Any, mask: np.ndarray, min_tipover_deg: float,

@@ -31,6 +31,9 @@ Decisions the paper leaves open:
   robot farther than ``max_tracking_error`` from the reference, it starts from odometry.
 - Safety: a new plan replaces the old one only if it passes ``nav.gates``' checks; the old
   one is re-checked on every new fit and kept only while it passes, else the robot stops.
+- Occlusion: every cycle records where the LiDAR looked from (``nav.occlusion``); ground it
+  had in view but never hit, beside observed ground well below the terrain model, is a
+  hidden drop (a pit's near wall, occluded by its rim), and no plan's footprint may meet one.
 - No dead ends: an observed goal the robot cannot stand on is replaced by the closest safe
   point, and once there (or when nothing closer is safe) the goal ends as 'goal_unsafe'.
   Without progress for ``stuck_time_s`` the robot backs off ``recovery_distance`` and
@@ -60,11 +63,13 @@ from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.nav.coverage import CoverageGrid, model_misfit
-from uneven_planner.nav.gates import check_attitude, check_margins, check_misfit
+from uneven_planner.nav.coverage import CoverageGrid, model_residual
+from uneven_planner.nav.gates import check_attitude, check_hidden_drop, check_margins
+from uneven_planner.nav.gates import check_misfit
 from uneven_planner.nav.gates import check_result, input_gate, margins_ahead, Status
 from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
 from uneven_planner.nav.local_map import RollingMap
+from uneven_planner.nav.occlusion import HiddenDrops, ViewHistory
 from uneven_planner.nav.pose_history import footprint_points, OdomLike, PoseHistory
 from uneven_planner.nav.progress import ProgressMonitor
 from uneven_planner.nav.reference import Reference
@@ -109,6 +114,17 @@ class RecedingHorizonConfig:
             a head-on descent keeps a large tip-over margin on slopes no skid steer holds).
         max_misfit_m: largest accepted distance between observed points and the terrain
             model around a plan's path or at a goal (a steep wall the fit smooths over).
+        hidden_drop_check: refuse plans whose footprint meets a hidden drop
+            (``nav.occlusion``) within the safety horizon.
+        view_cell: cell edge of the grid on which the LiDAR's view is recorded.
+        view_min_range: nearest robot-relative range at which the ground counts as in the
+            LiDAR's view (beyond its blind disc, ~2.4 m for the Husky's mast on level ground).
+        view_max_range: farthest such range (where 1 m of range still holds a ring).
+        view_sweep: a cell whose range in view varied this much has been crossed by the
+            rings; with no return in it, it is hidden.
+        hidden_drop_m: hidden cells are a drop where observed points within
+            ``hidden_drop_radius`` lie this far below the terrain model.
+        hidden_drop_radius: how far from hidden cells that evidence counts.
         nominal_speed: the speed a plan's horizon is sized for, m/s (0: the planner's fixed
             horizon, the paper's 19.8 s).
         nominal_accel: the ramps of that sizing, m/s^2.
@@ -148,6 +164,13 @@ class RecedingHorizonConfig:
     safety_horizon_s: float = 10.0
     max_misfit_m: float = 0.15
     max_attitude_deg: float = 30.0
+    hidden_drop_check: bool = True
+    view_cell: float = 0.2
+    view_min_range: float = 2.6
+    view_max_range: float = 4.5
+    view_sweep: float = 1.0
+    hidden_drop_m: float = 0.2
+    hidden_drop_radius: float = 1.5
     nominal_speed: float = 0.8
     nominal_accel: float = 0.4
     min_horizon_s: float = 2.0
@@ -169,7 +192,8 @@ class RecedingHorizonConfig:
                      'max_tracking_error', 'accel_time_constant_s', 'max_residual_m',
                      'region_half_width', 'nominal_accel', 'min_horizon_s', 'stuck_time_s',
                      'stuck_progress_m', 'recovery_distance', 'max_misfit_m',
-                     'max_attitude_deg'):
+                     'max_attitude_deg', 'view_cell', 'view_max_range', 'view_sweep',
+                     'hidden_drop_m', 'hidden_drop_radius'):
             value = getattr(self, name)
             if not math.isfinite(value) or value <= 0.0:
                 raise ValueError(f'{name} must be positive, got {value!r}')
@@ -177,7 +201,7 @@ class RecedingHorizonConfig:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)!r}')
         for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel',
-                     'nominal_speed'):
+                     'nominal_speed', 'view_min_range'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {value!r}')
@@ -187,6 +211,8 @@ class RecedingHorizonConfig:
             raise ValueError('num_frequencies must be at least 1')
         if self.recoveries < 0:
             raise ValueError('recoveries must be >= 0')
+        if not self.view_min_range < self.view_max_range:
+            raise ValueError('view_min_range must be below view_max_range')
 
     @property
     def reach(self) -> float:
@@ -216,6 +242,7 @@ class CycleReport:
         max_residual_m: largest four-wheel residual within the safety horizon.
         horizon_s: the plan's duration.
         kept_min_tipover_deg: the followed plan's smallest margin ahead on this fit.
+        hidden_drop_cells: view cells of hidden drops in the patch (``nav.occlusion``).
         result: the planner's PlanResult.
         terrain: the fitted patch.
     """
@@ -235,6 +262,7 @@ class CycleReport:
     max_residual_m: Optional[float] = None
     horizon_s: Optional[float] = None
     kept_min_tipover_deg: Optional[float] = None
+    hidden_drop_cells: int = 0
     result: Any = None
     terrain: Optional[FourierTerrain] = None
 
@@ -278,6 +306,9 @@ class RecedingHorizonPlanner:
         self.map = RollingMap(cell_size=config.map_cell_size,
                               keep_radius=config.map_keep_radius, reduce=config.map_reduce)
         self.history = PoseHistory()
+        self.view = ViewHistory(cell=config.view_cell, half_size=config.patch_radius + 1.0,
+                                min_range=config.view_min_range,
+                                max_range=config.view_max_range, sweep=config.view_sweep)
         self._controller = TrackingController(**self._tracking)
         self._footprint = footprint_reach(vehicle)
         self._progress = ProgressMonitor(config.stuck_time_s, config.stuck_progress_m,
@@ -382,6 +413,7 @@ class RecedingHorizonPlanner:
         """
         with self._lock:
             self.map.clear()
+            self.view.clear()
             self.history = PoseHistory()
             self._odom = None
             self._odom_stamp = -math.inf
@@ -559,12 +591,15 @@ class RecedingHorizonPlanner:
                              self._odom_stamp)
             points = self.map.points(robot, cfg.patch_radius)
             coverage = CoverageGrid(points, robot, cfg.patch_radius, cfg.coverage_cell)
+            self.view.observe(robot)
+            hidden = self.view.hidden(points, robot, cfg.patch_radius)
             self._goal_moved = False  # this cycle plans to the newest goal
             return None, {
                 'points': points,
                 'odom': odom, 'robot': robot, 'goal': self._goal.copy(),
                 'reference': self._pending or self._reference, 'warm': self._warm,
                 'epoch': self._epoch, 'coverage': coverage, 'map_cells': len(self.map),
+                'hidden': hidden,
                 'recovering': now < self._recovering_until,
                 'old_goal_plan': self._plan_for_old_goal}
 
@@ -572,8 +607,17 @@ class RecedingHorizonPlanner:
         """Return the largest model misfit within the footprint of the positions (m)."""
         return float(coverage.misfit_at(pos, self._footprint).max(initial=0.0))
 
+    def _hidden_drop(self, drops: Optional[HiddenDrops], pos: np.ndarray,
+                     what: str) -> Optional[Status]:
+        """Return 'unsafe' where a footprint at the positions meets a hidden drop, or None."""
+        if drops is None:
+            return None
+        return check_hidden_drop(drops.at(pos), pos, drops.depth_m, self.config.hidden_drop_m,
+                                 what)
+
     def _recheck(self, now: float, reference: Optional[Reference], terrain: FourierTerrain,
-                 coverage: CoverageGrid, base: dict) -> Optional[Status]:
+                 coverage: CoverageGrid, drops: Optional[HiddenDrops],
+                 base: dict) -> Optional[Status]:
         """Check the followed plan from ``now`` on against the newest fit; None if it holds."""
         if reference is None or reference.result is None:
             return None
@@ -587,7 +631,8 @@ class RecedingHorizonPlanner:
                               self.config.max_residual_m, what)
                 or check_attitude(evaluation.pose, ahead, self.config.max_attitude_deg, what)
                 or check_misfit(self._misfit(coverage, reference.pos[ahead]),
-                                self.config.max_misfit_m, what))
+                                self.config.max_misfit_m, what)
+                or self._hidden_drop(drops, reference.pos[ahead], what))
 
     def _judge(self, terrain: FourierTerrain) -> Callable:
         """Return the at-rest judge of ``nav.local_goal`` on a terrain."""
@@ -621,8 +666,14 @@ class RecedingHorizonPlanner:
                               Status('low_coverage', f'terrain fit failed: {error}'), base)
         base.update(fit_time_s=fit_time, terrain=terrain)
         sample = snap['points'][::max(1, len(snap['points']) // _MISFIT_POINTS)]
-        coverage.add_misfit(sample, model_misfit(terrain, sample))
-        kept = self._recheck(now, reference, terrain, coverage, base)
+        residual = model_residual(terrain, sample)
+        coverage.add_misfit(sample, np.abs(residual))
+        drops = None
+        if cfg.hidden_drop_check:
+            drops = snap['hidden'].drops(sample, residual, cfg.hidden_drop_m,
+                                         cfg.hidden_drop_radius, self._footprint)
+            base['hidden_drop_cells'] = drops.cells
+        kept = self._recheck(now, reference, terrain, coverage, drops, base)
         # A plan to a goal since replaced is re-planned from, never fallen back on.
         fallback = None if snap['old_goal_plan'] else reference
         start_time, start_pos, start_vel, start_acc, start_yaw = self._start_state(
@@ -678,6 +729,9 @@ class RecedingHorizonPlanner:
         if status is None:
             status = check_misfit(self._misfit(coverage, np.asarray(result.pos)[mask]),
                                   cfg.max_misfit_m, 'along the new plan')
+        if status is None:
+            status = self._hidden_drop(drops, np.asarray(result.pos)[mask],
+                                       'along the new plan')
         if status is not None:
             return self._keep_or_fail(now, snap['epoch'], kept, fallback, status, base,
                                       latency)

@@ -100,6 +100,20 @@ RECEDING_DESCRIPTIONS = {
                          True),
     'max_misfit_m': ('largest terrain-model misfit to the observed ground around a plan or '
                      'a goal, m', 0.001, 10.0, True),
+    'hidden_drop_check': ('refuse plans whose footprint meets a hidden drop (ground in the '
+                          "LiDAR's view never hit, beside ground below the terrain model)",
+                          None, None, True),
+    'view_cell': ("cell edge of the grid recording the LiDAR's view, m", 0.05, 2.0, False),
+    'view_min_range': ('nearest range at which the ground counts as in view (beyond the '
+                       "LiDAR's blind disc), m", 0.0, 50.0, False),
+    'view_max_range': ('farthest range at which the ground counts as in view, m', 0.1, 50.0,
+                       False),
+    'view_sweep': ('range change in view after which a cell with no return is hidden, m',
+                   0.01, 20.0, False),
+    'hidden_drop_m': ('hidden cells are a drop where observed ground nearby lies this far '
+                      'below the terrain model, m', 0.001, 10.0, True),
+    'hidden_drop_radius': ('how far from hidden cells that evidence counts, m', 0.05, 10.0,
+                           True),
     'region_half_width': ('half width of the planning region across the travel, m',
                           0.1, 10.0, True),
     'nominal_speed': ('speed a plan horizon is sized for, m/s (0: the fixed horizon)',

@@ -1,0 +1,187 @@
+"""Ground the LiDAR should have seen but never did, and where that hides a drop.
+
+A mast-mounted 16-channel LiDAR sees the ground only between its blind disc (~2.4 m on level
+ground) and the widening gaps between its rings. Where the ground falls away faster than a
+ray, beyond a rim or a crest, it is never hit: the near wall of a pit is occluded by the rim,
+then lies inside the blind disc, and the terrain fit bridges it with a gentle slope.
+
+:class:`ViewHistory` keeps, on a grid of ``cell`` m in the odom frame that follows the robot,
+the smallest and largest robot-relative range at which each cell lay in the annulus
+[``min_range``, ``max_range``]. A cell whose range there varied by ``sweep`` or more has been
+crossed by the rings (on level ground every 1 m of range within 4.5 m holds a ring); if the
+map still has no return in it, it is *hidden*. Hidden alone is not a hazard: the far side of
+a smooth crest is hidden too, and there the fit is good. A connected set of hidden cells is
+a *hidden drop* when observed points within ``evidence_radius`` of it lie more than
+``drop_m`` below the terrain model (the fit smooths over the drop it cannot see). Cells never
+in view (the blind disc at the start, the rings' gaps at range, ground the robot passed at a
+constant range) get the benefit of the doubt.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Optional
+
+import numpy as np
+from scipy import ndimage
+
+_RECENTRE = 0.25  # fraction of the half size the robot may move before the grid follows it
+
+
+def _disc(radius_cells: float) -> np.ndarray:
+    """Return a boolean disc footprint of the radius (cells)."""
+    span = int(math.ceil(radius_cells))
+    offsets = np.arange(-span, span + 1)
+    return offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius_cells ** 2
+
+
+class HiddenDrops:
+    """Cells within a footprint of a hidden drop, and how deep its evidence is."""
+
+    def __init__(self, near: np.ndarray, origin: np.ndarray, cell: float, cells: int,
+                 depth_m: float) -> None:
+        """Keep the mask of cells near a drop (grid ``origin`` index, ``cell`` m)."""
+        self.near = near
+        self.origin = origin
+        self.cell = cell
+        self.cells = cells
+        self.depth_m = depth_m
+
+    def at(self, xy: np.ndarray) -> np.ndarray:
+        """Tell, for each of the (M, 2+) odom points, whether a footprint there meets a drop."""
+        xy = np.asarray(xy, dtype=float)
+        out = np.zeros(len(xy), dtype=bool)
+        if self.cells == 0 or len(xy) == 0:
+            return out
+        ij = np.floor(xy[:, :2] / self.cell).astype(np.int64) - self.origin
+        inside = np.all((ij >= 0) & (ij < self.near.shape[0]), axis=1)
+        out[inside] = self.near[ij[inside, 0], ij[inside, 1]]
+        return out
+
+
+class HiddenCells:
+    """Hidden cells on a square grid of ``cell`` m whose cell [0, 0] has index ``origin``."""
+
+    def __init__(self, mask: np.ndarray, origin: np.ndarray, cell: float) -> None:
+        """Keep the (S, S) mask of hidden cells, its grid's index origin and cell edge."""
+        self.mask = mask
+        self.origin = origin
+        self.cell = cell
+
+    def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
+        ij = np.floor(np.asarray(xy, dtype=float)[:, :2] / self.cell).astype(np.int64)
+        ij -= self.origin
+        return ij, np.all((ij >= 0) & (ij < self.mask.shape[0]), axis=1)
+
+    def drops(self, points: np.ndarray, residual: np.ndarray, drop_m: float,
+              evidence_radius: float, footprint: float) -> HiddenDrops:
+        """Return the hidden drops, dilated by ``footprint`` (m).
+
+        ``residual`` is z minus the terrain model at the (K, 2+) observed ``points``
+        (negative: the ground lies below the model). A connected set of hidden cells is a
+        drop where such a point more than ``drop_m`` below the model lies within
+        ``evidence_radius`` of it.
+        """
+        below = np.zeros(self.mask.shape)
+        ij, inside = self.index(points)
+        np.minimum.at(below, (ij[inside, 0], ij[inside, 1]),
+                      np.asarray(residual, dtype=float)[inside])
+        cells, depth = 0, 0.0
+        near = np.zeros(self.mask.shape, dtype=bool)
+        if self.mask.any() and np.any(below < -drop_m):
+            depth_near = -ndimage.grey_erosion(below, footprint=_disc(
+                evidence_radius / self.cell), mode='constant', cval=0.0)
+            labels, _ = ndimage.label(self.mask, structure=np.ones((3, 3), dtype=bool))
+            touched = self.mask & (depth_near > drop_m)
+            ids = np.unique(labels[touched])
+            if ids.size:
+                drop = np.isin(labels, ids)
+                cells = int(np.count_nonzero(drop))
+                depth = float(depth_near[touched].max())
+                near = ndimage.binary_dilation(drop, structure=_disc(footprint / self.cell))
+        return HiddenDrops(near, self.origin, self.cell, cells, depth)
+
+
+class ViewHistory:
+    """Per odom cell, the range span over which it lay in the LiDAR's view; see the module."""
+
+    def __init__(self, cell: float = 0.2, half_size: float = 8.0, min_range: float = 2.6,
+                 max_range: float = 4.5, sweep: float = 1.0) -> None:
+        """Grid cell and half size, the view annulus and the sweep that makes a cell seen, m."""
+        if not cell > 0.0 or not half_size > cell:
+            raise ValueError(f'need 0 < cell < half_size, got {cell!r}, {half_size!r}')
+        if not 0.0 <= min_range < max_range or not sweep > 0.0:
+            raise ValueError(f'need 0 <= min_range < max_range and sweep > 0, got '
+                             f'{min_range!r}, {max_range!r}, {sweep!r}')
+        self.cell = float(cell)
+        self.min_range = float(min_range)
+        self.max_range = float(max_range)
+        self.sweep = float(sweep)
+        self._n = int(math.ceil(half_size / cell))
+        self.clear()
+
+    def clear(self) -> None:
+        """Forget every view (e.g. when the map is cleared)."""
+        self._origin: Optional[np.ndarray] = None
+        size = 2 * self._n
+        self._near = np.full((size, size), np.inf)
+        self._far = np.full((size, size), -np.inf)
+
+    def _follow(self, robot: np.ndarray) -> None:
+        """Re-centre the grid on the robot once it has moved far enough, keeping the overlap."""
+        index = np.floor(robot / self.cell).astype(np.int64) - self._n
+        if self._origin is not None and np.all(np.abs(index - self._origin)
+                                               <= _RECENTRE * self._n):
+            return
+        size = 2 * self._n
+        near = np.full((size, size), np.inf)
+        far = np.full((size, size), -np.inf)
+        if self._origin is not None:
+            shift = index - self._origin
+            lo = np.maximum(shift, 0)
+            hi = np.minimum(shift + size, size)
+            if np.all(hi > lo):
+                src = (slice(lo[0], hi[0]), slice(lo[1], hi[1]))
+                dst = (slice(lo[0] - shift[0], hi[0] - shift[0]),
+                       slice(lo[1] - shift[1], hi[1] - shift[1]))
+                near[dst], far[dst] = self._near[src], self._far[src]
+        self._origin, self._near, self._far = index, near, far
+
+    def _centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Return the odom x and y of every cell's centre, (S, 1) and (1, S)."""
+        offsets = np.arange(2 * self._n)
+        gx = (self._origin[0] + offsets + 0.5) * self.cell
+        gy = (self._origin[1] + offsets + 0.5) * self.cell
+        return gx[:, None], gy[None, :]
+
+    def observe(self, robot_xy: np.ndarray) -> None:
+        """Record that the LiDAR looked from ``robot_xy`` (odom x, y of the sensor)."""
+        robot = np.asarray(robot_xy, dtype=float).reshape(-1)[:2]
+        if not np.all(np.isfinite(robot)):
+            raise ValueError(f'robot position must be finite, got {robot_xy!r}')
+        self._follow(robot)
+        gx, gy = self._centres()
+        reach = np.hypot(gx - robot[0], gy - robot[1])
+        view = (reach >= self.min_range) & (reach <= self.max_range)
+        self._near[view] = np.minimum(self._near[view], reach[view])
+        self._far[view] = np.maximum(self._far[view], reach[view])
+
+    def hidden(self, points: np.ndarray, center: np.ndarray, radius: float) -> HiddenCells:
+        """Return the cells swept by the view that hold none of the (M, 2+) points.
+
+        Only cells inside the disc of ``radius`` around ``center`` (that the points cover,
+        the terrain patch) can be hidden.
+        """
+        if self._origin is None:
+            return HiddenCells(np.zeros((0, 0), dtype=bool), np.zeros(2, np.int64), self.cell)
+        gx, gy = self._centres()
+        center = np.asarray(center, dtype=float).reshape(-1)[:2]
+        in_disc = np.hypot(gx - center[0], gy - center[1]) <= radius - self.cell
+        cells = HiddenCells(np.zeros(self._near.shape, dtype=bool), self._origin.copy(),
+                            self.cell)
+        ij, inside = cells.index(points)
+        occupied = np.zeros(self._near.shape, dtype=bool)
+        occupied[ij[inside, 0], ij[inside, 1]] = True
+        cells.mask = (self._far - self._near >= self.sweep) & ~occupied & in_disc
+        return cells
