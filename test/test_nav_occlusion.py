@@ -43,7 +43,10 @@ def pit_drops(depth):
 def test_an_empty_hole_swept_by_the_view_beside_low_ground_is_a_drop():
     robot, hidden, drops = pit_drops(0.5)
     assert hidden.mask.sum() > 20
-    assert drops.cells == hidden.mask.sum() and drops.depth_m == pytest.approx(0.5)
+    # The hole's part never swept yet joins the drop.
+    assert drops.cells > hidden.mask.sum() and drops.depth_m == pytest.approx(0.5)
+    unswept = hidden.index(np.array([[0.3, 0.0]]))[0][0]
+    assert not hidden.mask[unswept[0], unswept[1]] and drops.at(np.array([[0.3, 0.0]]))[0]
     ahead = np.column_stack([np.linspace(robot[0], 0.0, 30), np.zeros(30)])
     hits = drops.at(ahead)
     assert hits.any()

@@ -136,7 +136,7 @@ def check_hidden_drop(hits: np.ndarray, pos: np.ndarray, depth_m: float, drop_m:
     if not hits.any():
         return None
     x, y = np.asarray(pos, dtype=float)[int(np.argmax(hits)), :2]
-    return Status('unsafe', f'hidden drop ahead {what} at ({x:.2f}, {y:.2f}): ground the '
+    return Status('unsafe', f'hidden drop ahead at ({x:.2f}, {y:.2f}), {what}: ground the '
                   'LiDAR had in view but never hit, beside observed ground '
                   f'{100 * depth_m:.0f} cm below the terrain model (limit {100 * drop_m:g} cm)')
 

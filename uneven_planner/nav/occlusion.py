@@ -28,11 +28,9 @@ from scipy import ndimage
 _RECENTRE = 0.25  # fraction of the half size the robot may move before the grid follows it
 
 
-def _disc(radius_cells: float) -> np.ndarray:
-    """Return a boolean disc footprint of the radius (cells)."""
-    span = int(math.ceil(radius_cells))
-    offsets = np.arange(-span, span + 1)
-    return offsets[:, None] ** 2 + offsets[None, :] ** 2 <= radius_cells ** 2
+def _within(mask: np.ndarray, radius_cells: float) -> np.ndarray:
+    """Return the cells within ``radius_cells`` of a set cell of a non-empty mask."""
+    return ndimage.distance_transform_edt(~mask) <= radius_cells
 
 
 class HiddenDrops:
@@ -60,11 +58,17 @@ class HiddenDrops:
 
 
 class HiddenCells:
-    """Hidden cells on a square grid of ``cell`` m whose cell [0, 0] has index ``origin``."""
+    """Hidden cells on a square grid of ``cell`` m whose cell [0, 0] has index ``origin``.
 
-    def __init__(self, mask: np.ndarray, origin: np.ndarray, cell: float) -> None:
-        """Keep the (S, S) mask of hidden cells, its grid's index origin and cell edge."""
+    ``mask`` holds the hidden cells, ``empty`` every cell of the patch with no return
+    (hidden or never in view).
+    """
+
+    def __init__(self, mask: np.ndarray, empty: np.ndarray, origin: np.ndarray,
+                 cell: float) -> None:
+        """Keep the (S, S) masks, the grid's index origin and its cell edge."""
         self.mask = mask
+        self.empty = empty
         self.origin = origin
         self.cell = cell
 
@@ -81,25 +85,29 @@ class HiddenCells:
         ``residual`` is z minus the terrain model at the (K, 2+) observed ``points``
         (negative: the ground lies below the model). A connected set of hidden cells is a
         drop where such a point more than ``drop_m`` below the model lies within
-        ``evidence_radius`` of it.
+        ``evidence_radius`` of it. The drop then takes in the empty cells within
+        ``evidence_radius`` of it that connect to it, hidden or not: beside a pit's hidden
+        near wall, its side walls never in view are as suspect.
         """
         below = np.zeros(self.mask.shape)
         ij, inside = self.index(points)
         np.minimum.at(below, (ij[inside, 0], ij[inside, 1]),
                       np.asarray(residual, dtype=float)[inside])
+        evidence = below < -drop_m
         cells, depth = 0, 0.0
         near = np.zeros(self.mask.shape, dtype=bool)
-        if self.mask.any() and np.any(below < -drop_m):
-            depth_near = -ndimage.grey_erosion(below, footprint=_disc(
-                evidence_radius / self.cell), mode='constant', cval=0.0)
+        if self.mask.any() and evidence.any():
+            reach = evidence_radius / self.cell
             labels, _ = ndimage.label(self.mask, structure=np.ones((3, 3), dtype=bool))
-            touched = self.mask & (depth_near > drop_m)
-            ids = np.unique(labels[touched])
+            ids = np.unique(labels[self.mask & _within(evidence, reach)])
             if ids.size:
                 drop = np.isin(labels, ids)
+                grown, _ = ndimage.label(drop | (self.empty & _within(drop, reach)),
+                                         structure=np.ones((3, 3), dtype=bool))
+                drop = np.isin(grown, np.unique(grown[drop]))
                 cells = int(np.count_nonzero(drop))
-                depth = float(depth_near[touched].max())
-                near = ndimage.binary_dilation(drop, structure=_disc(footprint / self.cell))
+                depth = float(-below[evidence & _within(drop, reach)].min())
+                near = _within(drop, footprint / self.cell)
         return HiddenDrops(near, self.origin, self.cell, cells, depth)
 
 
@@ -174,14 +182,14 @@ class ViewHistory:
         the terrain patch) can be hidden.
         """
         if self._origin is None:
-            return HiddenCells(np.zeros((0, 0), dtype=bool), np.zeros(2, np.int64), self.cell)
+            none = np.zeros((0, 0), dtype=bool)
+            return HiddenCells(none, none, np.zeros(2, np.int64), self.cell)
         gx, gy = self._centres()
         center = np.asarray(center, dtype=float).reshape(-1)[:2]
         in_disc = np.hypot(gx - center[0], gy - center[1]) <= radius - self.cell
-        cells = HiddenCells(np.zeros(self._near.shape, dtype=bool), self._origin.copy(),
-                            self.cell)
+        cells = HiddenCells(np.zeros(self._near.shape, dtype=bool), in_disc.copy(),
+                            self._origin.copy(), self.cell)
         ij, inside = cells.index(points)
-        occupied = np.zeros(self._near.shape, dtype=bool)
-        occupied[ij[inside, 0], ij[inside, 1]] = True
-        cells.mask = (self._far - self._near >= self.sweep) & ~occupied & in_disc
+        cells.empty[ij[inside, 0], ij[inside, 1]] = False
+        cells.mask = (self._far - self._near >= self.sweep) & cells.empty
         return cells
