@@ -74,9 +74,11 @@ class HiddenCells:
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
-        ij = np.floor(np.asarray(xy, dtype=float)[:, :2] / self.cell).astype(np.int64)
-        ij -= self.origin
-        return ij, np.all((ij >= 0) & (ij < self.mask.shape[0]), axis=1)
+        xy = np.asarray(xy, dtype=float)
+        i = np.floor(xy[:, 0] / self.cell).astype(np.int64) - self.origin[0]
+        j = np.floor(xy[:, 1] / self.cell).astype(np.int64) - self.origin[1]
+        size = self.mask.shape[0]
+        return np.column_stack([i, j]), (i >= 0) & (i < size) & (j >= 0) & (j < size)
 
     def drops(self, points: np.ndarray, residual: np.ndarray, drop_m: float,
               evidence_radius: float, footprint: float) -> HiddenDrops:
