@@ -243,6 +243,7 @@ class CycleReport:
         horizon_s: the plan's duration.
         kept_min_tipover_deg: the followed plan's smallest margin ahead on this fit.
         hidden_drop_cells: view cells of hidden drops in the patch (``nav.occlusion``).
+        refused: why this cycle's new plan was refused while the followed one was kept.
         result: the planner's PlanResult.
         terrain: the fitted patch.
     """
@@ -263,6 +264,7 @@ class CycleReport:
     horizon_s: Optional[float] = None
     kept_min_tipover_deg: Optional[float] = None
     hidden_drop_cells: int = 0
+    refused: Optional[Status] = None
     result: Any = None
     terrain: Optional[FourierTerrain] = None
 
@@ -835,7 +837,8 @@ class RecedingHorizonPlanner:
                     self._record(latency)
                 return self._report(CycleReport(
                     now, Status('ok', f'kept the followed plan (new one: {status.reason}: '
-                                f'{status.message})'), latency_s=latency or 0.0, **base))
+                                f'{status.message})'), latency_s=latency or 0.0,
+                    refused=status, **base))
         if kept is not None:
             status = Status(kept.reason, f'{kept.message}; new plan: {status.message}')
         return self._fail(now, epoch, status, base, latency)

@@ -426,7 +426,7 @@ class PlannerNode(LifecycleNode):
         return sec_to_stamp(max(self._now(), 0.0))
 
     def _warn(self, kind: str, message: str) -> None:
-        """Log the first input problem of a kind, then at most every LOG_REPEAT_S."""
+        """Log the first problem of a kind, then at most every LOG_REPEAT_S."""
         wall = time.monotonic()
         if wall - self._logged.get(kind, -math.inf) >= LOG_REPEAT_S:
             self._logged[kind] = wall
@@ -751,6 +751,9 @@ class PlannerNode(LifecycleNode):
         if report.latency_s > 0.0:
             self._last_plan_report = report
             self._publish_diagnostics()  # one per replan, with its latency
+        if report.refused is not None:
+            self._warn('refused ' + report.refused.reason, 'kept the followed plan; new plan '
+                       f'refused ({report.refused.reason}): {report.refused.message}')
         if not report.planned or not self._active:
             return
         result = report.result
