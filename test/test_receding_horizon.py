@@ -15,8 +15,9 @@ from uneven_planner.core.projection import ProjectionError, Projector
 from uneven_planner.core.terrain import height
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.coverage import CoverageGrid
+from uneven_planner.nav.horizon_config import RecedingHorizonConfig
 from uneven_planner.nav.pose_history import footprint_points, PoseHistory, sensor_to_odom
-from uneven_planner.nav.receding_horizon import RecedingHorizonConfig, RecedingHorizonPlanner
+from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner
 from uneven_planner.nav.transforms import Extrinsics
 from uneven_planner.nav.warm_up import warm_up
 from uneven_planner.sim.terrains import make_terrain

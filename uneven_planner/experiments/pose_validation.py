@@ -36,7 +36,7 @@ from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.errors import UserError
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.odometry import OdomState
-from uneven_planner.nav.receding_horizon import footprint_points
+from uneven_planner.nav.pose_history import footprint_points
 from uneven_planner.nav.stats import percentiles
 from uneven_planner.sim.world import HuskyWorld
 

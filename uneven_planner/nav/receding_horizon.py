@@ -11,7 +11,8 @@ plan and the latest odometry into (v, omega), or (0, 0) with a reason. Inputs ar
 node, sim time under ``use_sim_time``). The pieces live in their own modules: coverage
 (``nav.coverage``), the reference (``nav.reference``), gates and checks (``nav.gates``), the
 local goal (``nav.local_goal``), progress and recovery (``nav.progress``), odometry history
-(``nav.pose_history``), compilation (``nav.warm_up``).
+(``nav.pose_history``), occlusion (``nav.occlusion``), compilation (``nav.warm_up``), the
+settings (``nav.horizon_config``) and what a cycle reports (``nav.cycle_report``).
 
 Decisions the paper leaves open:
 
@@ -48,25 +49,26 @@ thread runs ``cycle``.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
 import math
 import threading
 import time
-from typing import Any, Callable, Mapping, Optional, Protocol, Sequence
+from typing import Any, Callable, Mapping, Optional, Sequence
 
 import numpy as np
 
 from uneven_planner.core.patch import footprint_reach
 from uneven_planner.core.planner import goal_aligned_problem, horizon_duration
-from uneven_planner.core.planning_problem import PlanningError, PlanningProblem
+from uneven_planner.core.planning_problem import PlanningError
 from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.coverage import CoverageGrid, model_residual
+from uneven_planner.nav.cycle_report import CycleReport
 from uneven_planner.nav.gates import check_attitude, check_hidden_drop, check_margins
 from uneven_planner.nav.gates import check_misfit
 from uneven_planner.nav.gates import check_result, input_gate, margins_ahead, Status
+from uneven_planner.nav.horizon_config import PlannerLike, RecedingHorizonConfig
 from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.occlusion import HiddenDrops, ViewHistory
@@ -81,209 +83,6 @@ _SAME_GOAL = 0.01  # m: a re-sent goal this close is the same goal
 _LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
 _MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
 _MISFIT_POINTS = 4000  # map points (about) the misfit is measured on: ~6 per coarse cell
-
-
-@dataclass(frozen=True)
-class RecedingHorizonConfig:
-    """Receding-horizon settings; metres, seconds, degrees where named so.
-
-    Attributes:
-        patch_radius: radius of the terrain patch fitted around the robot (paper: 7 m).
-        num_frequencies: N of the Fourier model (paper: 100; 50 under the residual spline of
-            the default terrain model, as ``terrain_fit.MODEL_FREQUENCIES``).
-        patch_margin: clearance of the planning region from the patch edge, at least the
-            vehicle's footprint reach, so every wheel stays on modelled terrain.
-        region_half_width: half width of the planning region across the direction of travel
-            (narrowed for goals near the patch edge).
-        map_cell_size: rolling map cell edge.
-        map_keep_radius: cells farther than this from the robot are forgotten.
-        map_reduce: 'mean' or 'max' height of a scan's points in a cell.
-        footprint_points: add the ground under the robot (from odometry) to the map.
-        coverage_cell: coarse cell edge on which coverage is measured.
-        min_patch_coverage: observed fraction of the patch needed to plan.
-        goal_check_radius: radius of the disc around a local goal that must be observed.
-        min_goal_coverage: observed fraction of that disc.
-        min_progress: a local goal must be this much closer to the goal than the start.
-        odom_timeout_s: odometry older than this stops the robot.
-        cloud_timeout_s: no cloud stamped within this stops the robot.
-        goal_tolerance: the goal is reached within this distance.
-        min_tipover_deg: smallest accepted force-angle margin ahead (and at rest at a goal).
-        max_residual_m: largest accepted four-wheel residual ahead (and at a goal).
-        safety_horizon_s: how far ahead in a plan the limits are checked.
-        max_attitude_deg: largest predicted roll or pitch accepted ahead (the base's grade:
-            a head-on descent keeps a large tip-over margin on slopes no skid steer holds).
-        max_misfit_m: largest accepted distance between observed points and the terrain
-            model around a plan's path or at a goal (a steep wall the fit smooths over).
-        hidden_drop_check: refuse plans whose footprint meets a hidden drop
-            (``nav.occlusion``) within the safety horizon.
-        view_cell: cell edge of the grid on which the LiDAR's view is recorded.
-        view_min_range: nearest robot-relative range at which the ground counts as in the
-            LiDAR's view (beyond its blind disc, ~2.4 m for the Husky's mast on level ground).
-        view_max_range: farthest such range (where 1 m of range still holds a ring).
-        view_sweep: a cell whose range in view varied this much has been crossed by the
-            rings; with no return in it, it is hidden.
-        hidden_drop_m: hidden cells are a drop where observed points within
-            ``hidden_drop_radius`` lie this far below the terrain model.
-        hidden_drop_radius: how far from hidden cells that evidence counts.
-        nominal_speed: the speed a plan's horizon is sized for, m/s (0: the planner's fixed
-            horizon, the paper's 19.8 s).
-        nominal_accel: the ramps of that sizing, m/s^2.
-        min_horizon_s: the shortest horizon.
-        replan_lead_s: a new plan starts at least this far after the cycle's time (more when
-            recent replans took longer), so the old plan is followed while the solver runs.
-        max_tracking_error: beyond this distance from the reference, plan from odometry.
-        refit_distance: re-use the last terrain fit while the robot is within this distance
-            of its centre and no cloud arrived since.
-        accel_time_constant_s: low-pass time constant of the odometry acceleration estimate.
-        max_start_accel: the estimate is clipped to this magnitude, m/s^2.
-        stuck_time_s: no progress of ``stuck_progress_m`` towards the goal for this long
-            starts a recovery (and after the last, ends the goal).
-        stuck_progress_m: what counts as progress.
-        recoveries: back-off manoeuvres before the goal is given up.
-        recovery_distance: how far a recovery backs off, m.
-    """
-
-    patch_radius: float = 7.0
-    num_frequencies: int = 50
-    patch_margin: float = 0.6
-    region_half_width: float = 2.0
-    map_cell_size: float = 0.1
-    map_keep_radius: float = 12.0
-    map_reduce: str = 'mean'
-    footprint_points: bool = True
-    coverage_cell: float = 0.5
-    min_patch_coverage: float = 0.25
-    goal_check_radius: float = 1.0
-    min_goal_coverage: float = 0.3
-    min_progress: float = 0.25
-    odom_timeout_s: float = 0.5
-    cloud_timeout_s: float = 2.0
-    goal_tolerance: float = 0.3
-    min_tipover_deg: float = 10.0
-    max_residual_m: float = 0.08
-    safety_horizon_s: float = 10.0
-    max_misfit_m: float = 0.15
-    max_attitude_deg: float = 30.0
-    hidden_drop_check: bool = True
-    view_cell: float = 0.2
-    view_min_range: float = 2.6
-    view_max_range: float = 4.5
-    view_sweep: float = 1.0
-    hidden_drop_m: float = 0.2
-    hidden_drop_radius: float = 1.5
-    nominal_speed: float = 0.8
-    nominal_accel: float = 0.4
-    min_horizon_s: float = 2.0
-    replan_lead_s: float = 0.3
-    max_tracking_error: float = 0.75
-    refit_distance: float = 0.5
-    accel_time_constant_s: float = 0.3
-    max_start_accel: float = 1.0
-    stuck_time_s: float = 20.0
-    stuck_progress_m: float = 0.3
-    recoveries: int = 1
-    recovery_distance: float = 1.0
-
-    def __post_init__(self) -> None:
-        """Reject settings that cannot work, with the field's name."""
-        for name in ('patch_radius', 'map_cell_size', 'map_keep_radius', 'coverage_cell',
-                     'goal_check_radius', 'min_progress', 'odom_timeout_s',
-                     'cloud_timeout_s', 'goal_tolerance', 'safety_horizon_s',
-                     'max_tracking_error', 'accel_time_constant_s', 'max_residual_m',
-                     'region_half_width', 'nominal_accel', 'min_horizon_s', 'stuck_time_s',
-                     'stuck_progress_m', 'recovery_distance', 'max_misfit_m',
-                     'max_attitude_deg', 'view_cell', 'view_max_range', 'view_sweep',
-                     'hidden_drop_m', 'hidden_drop_radius'):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value <= 0.0:
-                raise ValueError(f'{name} must be positive, got {value!r}')
-        for name in ('min_patch_coverage', 'min_goal_coverage'):
-            if not 0.0 <= getattr(self, name) <= 1.0:
-                raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)!r}')
-        for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel',
-                     'nominal_speed', 'view_min_range'):
-            value = getattr(self, name)
-            if not math.isfinite(value) or value < 0.0:
-                raise ValueError(f'{name} must be >= 0, got {value!r}')
-        if not 0.0 <= self.patch_margin < self.patch_radius:
-            raise ValueError('patch_margin must be in [0, patch_radius)')
-        if self.num_frequencies < 1:
-            raise ValueError('num_frequencies must be at least 1')
-        if self.recoveries < 0:
-            raise ValueError('recoveries must be >= 0')
-        if not self.view_min_range < self.view_max_range:
-            raise ValueError('view_min_range must be below view_max_range')
-
-    @property
-    def reach(self) -> float:
-        """Return how far from the patch centre a local goal may lie (region half length)."""
-        radius = self.patch_radius - self.patch_margin
-        return math.sqrt(max(radius ** 2 - min(self.region_half_width, 0.5 * radius) ** 2,
-                             0.0)) - 0.05
-
-
-@dataclass(frozen=True)
-class CycleReport:
-    """What one planning cycle did; ``result`` and ``terrain`` are set when it planned.
-
-    Attributes:
-        stamp: the cycle's time ``now``.
-        status: the outcome ('ok' when a plan was installed or kept).
-        planned: whether a new plan was installed.
-        latency_s: wall time of the fit, the checks and the solve (the replan latency).
-        fit_time_s: wall time of the terrain fit (0 when the last one was re-used).
-        solve_time_s: wall time of ``Planner.plan``.
-        map_cells: cells in the rolling map.
-        coverage: observed fraction of the patch on coarse cells.
-        local_goal: the goal this cycle planned to, or None.
-        is_final: whether ``local_goal`` is the goal itself.
-        start_time: when the plan's sample 0 applies.
-        min_tipover_deg: smallest margin within the safety horizon.
-        max_residual_m: largest four-wheel residual within the safety horizon.
-        horizon_s: the plan's duration.
-        kept_min_tipover_deg: the followed plan's smallest margin ahead on this fit.
-        hidden_drop_cells: view cells of hidden drops in the patch (``nav.occlusion``).
-        refused: why this cycle's new plan was refused while the followed one was kept.
-        result: the planner's PlanResult.
-        terrain: the fitted patch.
-    """
-
-    stamp: float
-    status: Status
-    planned: bool = False
-    latency_s: float = 0.0
-    fit_time_s: float = 0.0
-    solve_time_s: float = 0.0
-    map_cells: int = 0
-    coverage: float = 0.0
-    local_goal: Optional[tuple[float, float]] = None
-    is_final: bool = False
-    start_time: Optional[float] = None
-    min_tipover_deg: Optional[float] = None
-    max_residual_m: Optional[float] = None
-    horizon_s: Optional[float] = None
-    kept_min_tipover_deg: Optional[float] = None
-    hidden_drop_cells: int = 0
-    refused: Optional[Status] = None
-    result: Any = None
-    terrain: Optional[FourierTerrain] = None
-
-
-class PlannerLike(Protocol):
-    """The planner facade's interface (``uneven_planner.core.planner.Planner``)."""
-
-    basis: Any
-
-    def plan(self, terrain: FourierTerrain, problem: PlanningProblem, warm: Any = None,
-             frame: Any = None) -> Any:
-        """Return a PlanResult for the problem on the terrain, warm-started from ``warm``."""
-
-    def evaluate(self, terrain: FourierTerrain, result: Any) -> Any:
-        """Return the Evaluation of a PlanResult's trajectory on another terrain."""
-
-    def at_rest(self, terrain: FourierTerrain, x: np.ndarray, y: np.ndarray,
-                yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return (margin deg, residual m) of poses at rest."""
 
 
 class RecedingHorizonPlanner:
@@ -593,8 +392,10 @@ class RecedingHorizonPlanner:
                              self._odom_stamp)
             points = self.map.points(robot, cfg.patch_radius)
             coverage = CoverageGrid(points, robot, cfg.patch_radius, cfg.coverage_cell)
-            self.view.observe(robot)
-            hidden = self.view.hidden(points, robot, cfg.patch_radius)
+            hidden = None
+            if cfg.hidden_drop_check:
+                self.view.observe(robot)
+                hidden = self.view.hidden(points, robot, cfg.patch_radius)
             self._goal_moved = False  # this cycle plans to the newest goal
             return None, {
                 'points': points,
@@ -671,7 +472,7 @@ class RecedingHorizonPlanner:
         residual = model_residual(terrain, sample)
         coverage.add_misfit(sample, np.abs(residual))
         drops = None
-        if cfg.hidden_drop_check:
+        if snap['hidden'] is not None:
             drops = snap['hidden'].drops(sample, residual, cfg.hidden_drop_m,
                                          cfg.hidden_drop_radius, self._footprint)
             base['hidden_drop_cells'] = drops.cells

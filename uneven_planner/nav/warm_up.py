@@ -8,9 +8,10 @@ from typing import Any, Mapping, Optional
 import numpy as np
 
 from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.cycle_report import CycleReport
+from uneven_planner.nav.horizon_config import PlannerLike, RecedingHorizonConfig
 from uneven_planner.nav.odometry import OdomState
-from uneven_planner.nav.receding_horizon import (CycleReport, PlannerLike,
-                                                 RecedingHorizonConfig, RecedingHorizonPlanner)
+from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner
 
 
 def warm_up(planner: PlannerLike, vehicle: Vehicle = Vehicle(),

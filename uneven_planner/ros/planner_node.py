@@ -71,7 +71,9 @@ from uneven_planner.core.planner import Planner
 from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
 from uneven_planner.nav.cloud_codec import CloudError
 from uneven_planner.nav.cycle_clock import cycle_due
-from uneven_planner.nav.receding_horizon import CycleReport, RecedingHorizonPlanner, Status
+from uneven_planner.nav.cycle_report import CycleReport
+from uneven_planner.nav.gates import Status
+from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.nav.warm_up import warm_up
 from uneven_planner.ros import diagnostics, markers

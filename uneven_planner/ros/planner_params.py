@@ -20,7 +20,7 @@ from uneven_planner.core.pose import MODELS
 from uneven_planner.core.terrain_fit import TERRAIN_MODELS
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.attitude import AttitudeEstimator
-from uneven_planner.nav.receding_horizon import RecedingHorizonConfig
+from uneven_planner.nav.horizon_config import RecedingHorizonConfig
 from uneven_planner.nav.tracking import TrackingController
 from uneven_planner.nav.transforms import Extrinsics
 from uneven_planner.ros.params import ParamSpec
