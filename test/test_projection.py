@@ -69,6 +69,24 @@ def test_feasible_point_projects_to_itself(projector):
     np.testing.assert_allclose(project_qpsolvers(xi, a_eq, b_eq, a, b), xi, atol=1e-9)
 
 
+def test_along_shortens_a_step_that_leaves_the_bounds(projector):
+    a_eq, b_eq, a, b = _problem()
+    xi = projector.project(np.asarray(tr.initial_guess(BASIS, *STATE)), b_eq, LOWER, UPPER)
+    step = np.zeros(22)
+    step[11 + 3:11 + 8] = 1.0  # bends y upwards
+    small = projector.along(xi, 0.05 * step, LOWER, UPPER)  # stays inside: taken whole
+    _assert_feasible(small, a_eq, b_eq, a, b, tol=1e-9)
+    assert np.max(np.abs(small - xi)) > 0.01
+    far = projector.along(xi, 20.0 * step, LOWER, UPPER)  # would leave: shortened to the edge
+    _assert_feasible(far, a_eq, b_eq, a, b, tol=1e-9)
+    pos = np.asarray(tr.evaluate(BASIS, far)[0])
+    assert pos[:, 1].max() == pytest.approx(UPPER[1], abs=1e-6)
+    # The same direction as the small step, from the same start, only longer.
+    ratio = (far - xi) / np.where(np.abs(small - xi) > 1e-9, small - xi, np.nan)
+    ratio = ratio[np.isfinite(ratio)]
+    assert np.ptp(ratio) < 1e-6 and 1.0 < ratio[0] < 400.0
+
+
 def test_accepts_jax_arrays(projector):
     a_eq, b_eq, a, b = (jnp.asarray(m) for m in _problem())
     xi_bar = tr.initial_guess(BASIS, *STATE) + 0.3

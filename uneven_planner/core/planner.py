@@ -310,7 +310,7 @@ class Planner:
         xis = np.asarray(result.xi, dtype=float)[None]
         evaluation = self._evaluate(xis, self.prepare(terrain), np.asarray(result.frame),
                                     scale, yaw)
-        return jax.tree.map(lambda a: np.asarray(a[0]), evaluation)
+        return jax.tree.map(lambda a: np.asarray(a)[0], evaluation)
 
     def prepare(self, terrain: pose_model.Terrain) -> pose_model.TerrainGrid:
         """The terrain as the bicubic grid the pose solver uses (``pose.terrain_grid``).

@@ -189,7 +189,7 @@ class CEMPlanner:
         totals = np.where(np.isnan(evaluation.total), np.inf, evaluation.total)
         pick = int(np.argmin(totals))
         return CEMSolution(xi=finalists[pick],
-                           evaluation=jax.tree.map(lambda a: np.asarray(a[pick]), evaluation),
+                           evaluation=jax.tree.map(lambda a: np.asarray(a)[pick], evaluation),
                            iterations=self.settings.iterations,
                            converged=bool(spread <= 2.0 * self.settings.min_std + 0.01),
                            history=tuple(float(h) for h in np.asarray(history)))

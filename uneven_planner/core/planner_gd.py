@@ -192,6 +192,8 @@ class GradientPlanner:
                                       in_axes=(0, 0, None, 0, None, None, None)))
         self._init = jax.jit(jax.vmap(self._optimizer.init))
         self._rank = jax.jit(self._rank_impl)
+        # One compiled gather (eager indexing of JAX arrays costs ms a call).
+        self._pick = jax.jit(lambda arrays, chosen: tuple(a[chosen] for a in arrays))
 
     def _step_impl(self, xi, opt_state, terrain, warm, frame, time_scale, start_yaw):
         """Value and gradient at xi (poses warm-started), then the optimiser's xi_bar."""
@@ -211,13 +213,19 @@ class GradientPlanner:
 
     def candidates(self, problem: PlanningProblem, b_eq: np.ndarray, straight: np.ndarray,
                    warm: Optional[np.ndarray] = None) -> np.ndarray:
-        """Feasible candidate starts (M, 22): the straight path, its detours, the warm start."""
+        """Feasible candidate starts (M, 22): the straight path, its detours, the warm start.
+
+        A detour that would leave the region is shortened to it (``Projector.along``).
+        """
+        lower, upper = problem.lower_xy, problem.upper_xy
+        base = self.projector.project(straight, b_eq, lower, upper)
         bend = detour_directions(self.basis, problem)
-        raw = [straight] + [straight + d * bend for d in self.settings.detours]
+        starts = [base] + [self.projector.along(base, d * bend, lower, upper)
+                           for d in self.settings.detours]
         # A fixed count (the straight path again without a warm start): one compiled ranking.
-        raw.append(straight if warm is None else np.asarray(warm, dtype=float))
-        return np.stack([self.projector.project(xi, b_eq, problem.lower_xy, problem.upper_xy)
-                         for xi in raw])
+        starts.append(base if warm is None else self.projector.project(
+            np.asarray(warm, dtype=float), b_eq, lower, upper))
+        return np.stack(starts)
 
     def solve(self, terrain: Terrain, problem: PlanningProblem,
               warm: Optional[np.ndarray] = None,
@@ -241,7 +249,7 @@ class GradientPlanner:
             totals[-1] = np.inf  # the straight path's stand-in for the warm start
         chosen = np.argsort(totals, kind='stable')[:s.starts]
         xi = starts[chosen]
-        pose_warm = tuple(p[chosen] for p in costs.warm_start(evaluation))
+        pose_warm = self._pick(costs.warm_start(evaluation), chosen)
         opt_state = self._init(xi)
         best_xi, best = xi.copy(), np.full(len(chosen), np.inf)
         previous = np.full(len(chosen), np.inf)
@@ -275,6 +283,6 @@ class GradientPlanner:
         # The cold evaluation of the result reuses the compiled ranking (a batch of copies).
         _, evaluation = self._rank(np.repeat(best_xi[None], len(starts), axis=0), terrain,
                                    frame, scale, yaw)
-        evaluation = jax.tree.map(lambda a: np.asarray(a[0]), evaluation)
+        evaluation = jax.tree.map(lambda a: np.asarray(a)[0], evaluation)
         return GDSolution(xi=best_xi, evaluation=evaluation, iterations=len(history),
                           converged=converged, history=tuple(history))

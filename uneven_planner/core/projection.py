@@ -87,6 +87,27 @@ class Projector:
             l=np.full(rows, -np.inf), u=np.full(rows, np.inf), eps_abs=eps, eps_rel=eps,
             polishing=polish, warm_starting=True, max_iter=max_iter, verbose=False)
 
+    def along(self, xi: np.ndarray, step: np.ndarray, lower_xy: jax.Array,
+              upper_xy: jax.Array) -> np.ndarray:
+        """Return xi + t N step for the largest t in [0, 1] that stays inside the bounds.
+
+        ``xi`` is feasible (a ``project`` result) and N projects onto the null space of A_eq,
+        so the boundary conditions hold for every t and the samples move linearly with it:
+        the largest t is a ratio test, no QP. A detour candidate that would leave the region
+        is shortened to it this way instead of pressed onto its edge by OSQP (~20 ms a
+        solve at these tolerances).
+        """
+        move = self._null @ np.asarray(step, dtype=float)
+        here = (self._positions @ np.asarray(xi, dtype=float)).reshape(2, -1)
+        rate = (self._positions @ move).reshape(2, -1)
+        lower = np.asarray(lower_xy, dtype=float)[:, None]
+        upper = np.asarray(upper_xy, dtype=float)[:, None]
+        with np.errstate(divide='ignore', invalid='ignore'):
+            room = np.where(rate > 0.0, (upper - here) / rate,
+                            np.where(rate < 0.0, (lower - here) / rate, np.inf))
+        t = float(np.clip(np.min(room) * (1.0 - 1e-9), 0.0, 1.0))
+        return np.asarray(xi, dtype=float) + t * move
+
     def project(self, xi_bar: jax.Array, b_eq: jax.Array, lower_xy: jax.Array,
                 upper_xy: jax.Array) -> np.ndarray:
         """Project xi_bar (22,) onto A_eq xi = b_eq and lower <= x_k, y_k <= upper.

@@ -71,6 +71,20 @@ def height(terrain: FourierTerrain, x: jax.Array, y: jax.Array) -> jax.Array:
 
 
 @jax.jit
+def series_height(terrain: FourierTerrain, x: jax.Array, y: jax.Array) -> jax.Array:
+    """The Fourier series alone (no residual spline) at world (x, y), jitted once per shape.
+
+    The smooth part of the model, against which the cycle measures how far observed ground
+    departs from it (``nav.coverage.model_residual``).
+    """
+    u = jnp.asarray(x) - terrain.center[0]
+    v = jnp.asarray(y) - terrain.center[1]
+    pc = u[..., None] * terrain.cos_freqs[:, 0] + v[..., None] * terrain.cos_freqs[:, 1]
+    ps = u[..., None] * terrain.sin_freqs[:, 0] + v[..., None] * terrain.sin_freqs[:, 1]
+    return jnp.cos(pc) @ terrain.a + jnp.sin(ps) @ terrain.b
+
+
+@jax.jit
 def height_and_gradient(terrain: FourierTerrain, x: jax.Array,
                         y: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Height and its analytic gradient (z, dz/dx, dz/dy) at world (x, y).

@@ -14,11 +14,14 @@ it says.
 
 from __future__ import annotations
 
+import dataclasses
 import math
-from typing import Any, Sequence
+from typing import Sequence
 
 import numpy as np
 from scipy import ndimage
+
+from uneven_planner.core.terrain import FourierTerrain, series_height
 
 
 class CoverageGrid:
@@ -100,14 +103,12 @@ class CoverageGrid:
         return hits / disc.sum()
 
 
-def model_residual(terrain: Any, points: np.ndarray) -> np.ndarray:
-    """Return z - f(x, y) of (M, 3) points against a fitted FourierTerrain's series (NumPy).
+def model_residual(terrain: FourierTerrain, points: np.ndarray) -> np.ndarray:
+    """Return z - f(x, y) of (M, 3) points against a fitted FourierTerrain's series.
 
-    Negative where the observed ground lies below the model.
+    Negative where the observed ground lies below the model. Jitted (``series_height``): one
+    compile per M, so callers pass a fixed count.
     """
     points = np.asarray(points, dtype=float)
-    center = np.asarray(terrain.center, dtype=float)
-    uv = points[:, :2] - center
-    z = (np.cos(uv @ np.asarray(terrain.cos_freqs, dtype=float).T) @ np.asarray(terrain.a)
-         + np.sin(uv @ np.asarray(terrain.sin_freqs, dtype=float).T) @ np.asarray(terrain.b))
-    return points[:, 2] - z
+    series = dataclasses.replace(terrain, residual=None)
+    return points[:, 2] - np.asarray(series_height(series, points[:, 0], points[:, 1]))

@@ -82,7 +82,12 @@ _LATENCY_WINDOW = 1000  # replans kept for the latency statistics
 _SAME_GOAL = 0.01  # m: a re-sent goal this close is the same goal
 _LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
 _MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
-_MISFIT_POINTS = 4000  # map points (about) the misfit is measured on: ~6 per coarse cell
+_MISFIT_POINTS = 4000  # map points the misfit is measured on: ~6 per coarse cell
+
+
+def _spread(points: np.ndarray, count: int) -> np.ndarray:
+    """Return ``count`` rows spread evenly over ``points`` (repeats when fewer): one shape."""
+    return points[np.linspace(0, len(points) - 1, count).round().astype(np.int64)]
 
 
 class RecedingHorizonPlanner:
@@ -468,7 +473,7 @@ class RecedingHorizonPlanner:
             return self._fail(now, snap['epoch'],
                               Status('low_coverage', f'terrain fit failed: {error}'), base)
         base.update(fit_time_s=fit_time, terrain=terrain)
-        sample = snap['points'][::max(1, len(snap['points']) // _MISFIT_POINTS)]
+        sample = _spread(snap['points'], _MISFIT_POINTS)
         residual = model_residual(terrain, sample)
         coverage.add_misfit(sample, np.abs(residual))
         drops = None
