@@ -88,6 +88,15 @@ def test_warm_start_is_reprojected_onto_new_boundary_conditions(planner, hazard)
     assert np.max(np.abs(free @ (candidates[-1] - first.xi))) < 0.3
 
 
+def test_a_warm_started_solve_stops_at_replan_iterations(planner, hazard):
+    cold = planner.solve(hazard, _problem())
+    again = planner.solve(hazard, _problem(), warm=cold.xi)
+    assert again.iterations <= planner.settings.replan_iterations < cold.iterations
+    # The best iterate is kept: a re-plan from the last solution is no worse than it.
+    total = float(cold.evaluation.total)
+    assert float(again.evaluation.total) <= total + 1e-3 * abs(total)
+
+
 def test_compiles_once_per_shape(planner, hazard):
     other = terrain_grid(fit_patch(make_terrain('hills', seed=3), (0.0, 0.0)))
     planner.solve(hazard, _problem())

@@ -66,6 +66,7 @@ class PlannerConfig:
     Attributes:
         method: 'gd' (projected gradient descent, the paper's) or 'cem' (the baseline).
         iterations: GD's outer iterations (at most).
+        replan_iterations: GD's outer iterations (at most) of a warm-started solve.
         learning_rate: GD's initial Adam step, metres of control-point motion.
         momentum: GD's Adam b1.
         batch: CEM samples per iteration (paper: 100 and 20).
@@ -100,6 +101,7 @@ class PlannerConfig:
 
     method: str = 'gd'
     iterations: int = 20
+    replan_iterations: int = 8
     learning_rate: float = 0.4
     momentum: float = 0.9
     batch: int = 100
@@ -184,7 +186,9 @@ class PlannerConfig:
 
     def gd_settings(self) -> GDSettings:
         """The gradient descent's options."""
-        return GDSettings(iterations=self.iterations, learning_rate=self.learning_rate,
+        return GDSettings(iterations=self.iterations,
+                          replan_iterations=self.replan_iterations,
+                          learning_rate=self.learning_rate,
                           momentum=self.momentum, rtol=self.rtol, xtol=self.xtol,
                           warm_iterations=self.warm_iterations, detours=self.detours,
                           starts=self.starts)

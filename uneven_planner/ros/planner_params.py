@@ -163,6 +163,8 @@ VEHICLE_DESCRIPTIONS = {
 PLANNER_DESCRIPTIONS = {
     'method': 'optimiser: gd (projected gradient descent, the paper) or cem (baseline)',
     'iterations': ('gd: most outer iterations', 1, 10000, False),
+    'replan_iterations': ('gd: most outer iterations of a warm-started re-plan', 1, 10000,
+                          False),
     'learning_rate': ('gd: initial Adam step, m of control-point motion', 1e-6, 100.0, False),
     'momentum': ('gd: Adam b1', 0.0, 0.999, False),
     'batch': ('cem: samples per iteration (paper: 100 and 20)', 2, 100000, False),
