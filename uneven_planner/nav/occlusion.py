@@ -28,6 +28,18 @@ from scipy import ndimage
 _RECENTRE = 0.25  # fraction of the half size the robot may move before the grid follows it
 
 
+def grid_index(xy: np.ndarray, cell: float, origin: np.ndarray,
+               size: int) -> tuple[np.ndarray, np.ndarray]:
+    """Return the (M, 2) grid indices of (M, 2+) odom points and whether each lies in the grid.
+
+    The grid is square, ``size`` cells of ``cell`` m, and its cell [0, 0] has index ``origin``.
+    """
+    xy = np.asarray(xy, dtype=float)
+    i = np.floor(xy[:, 0] / cell).astype(np.int64) - origin[0]
+    j = np.floor(xy[:, 1] / cell).astype(np.int64) - origin[1]
+    return np.column_stack([i, j]), (i >= 0) & (i < size) & (j >= 0) & (j < size)
+
+
 def _within(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     """Return the cells within ``radius_cells`` of a set cell of a non-empty mask."""
     return ndimage.distance_transform_edt(~mask) <= radius_cells
@@ -51,8 +63,7 @@ class HiddenDrops:
         out = np.zeros(len(xy), dtype=bool)
         if self.cells == 0 or len(xy) == 0:
             return out
-        ij = np.floor(xy[:, :2] / self.cell).astype(np.int64) - self.origin
-        inside = np.all((ij >= 0) & (ij < self.near.shape[0]), axis=1)
+        ij, inside = grid_index(xy, self.cell, self.origin, self.near.shape[0])
         out[inside] = self.near[ij[inside, 0], ij[inside, 1]]
         return out
 
@@ -74,11 +85,7 @@ class HiddenCells:
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
-        xy = np.asarray(xy, dtype=float)
-        i = np.floor(xy[:, 0] / self.cell).astype(np.int64) - self.origin[0]
-        j = np.floor(xy[:, 1] / self.cell).astype(np.int64) - self.origin[1]
-        size = self.mask.shape[0]
-        return np.column_stack([i, j]), (i >= 0) & (i < size) & (j >= 0) & (j < size)
+        return grid_index(xy, self.cell, self.origin, self.mask.shape[0])
 
     def drops(self, points: np.ndarray, residual: np.ndarray, drop_m: float,
               evidence_radius: float, footprint: float) -> HiddenDrops:
