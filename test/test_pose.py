@@ -228,6 +228,16 @@ def test_batch_matches_single_poses(rough):
                                            atol=1e-12)
 
 
+@pytest.mark.parametrize('model', ['wheel', 'reduced'])
+def test_attitude_is_the_poses_z_roll_pitch_on_the_host(rough, model):
+    _, grid = rough
+    for x, y, yaw in zip(*(np.asarray(v) for v in poses_on_ring(4, 5.0, seed=7))):
+        attitude = pose_model.predict_attitude(grid, VEHICLE, x, y, yaw, model=model)
+        one = pose_model.predict_pose(grid, VEHICLE, x, y, yaw, model=model)
+        assert isinstance(attitude, np.ndarray) and attitude.shape == (3,)
+        np.testing.assert_allclose(attitude, [one.z, one.roll, one.pitch], atol=1e-12)
+
+
 @pytest.fixture(scope='module')
 def hazard():
     """The fitted hazard patch: realistic rough ground (slopes to ~17 deg), tabulated."""

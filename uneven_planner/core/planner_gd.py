@@ -289,9 +289,8 @@ class GradientPlanner:
                 converged = True
                 break
         best_xi = best_xi[int(np.argmin(best))]
-        # The cold evaluation of the result reuses the compiled ranking (a batch of copies).
-        _, evaluation = self._rank(np.repeat(best_xi[None], len(starts), axis=0), terrain,
-                                   frame, scale, yaw)
+        # The cold evaluation of the result: the ranking compiled for a batch of one.
+        _, evaluation = self._rank(best_xi[None], terrain, frame, scale, yaw)
         evaluation = jax.tree.map(lambda a: np.asarray(a)[0], evaluation)
         return GDSolution(xi=best_xi, evaluation=evaluation, iterations=len(history),
                           converged=converged, history=tuple(history))

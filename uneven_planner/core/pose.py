@@ -909,6 +909,28 @@ def predict_pose(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array,
                            model=model, iterations=iterations, unrolled=bool(unrolled))
 
 
+def predict_attitude(terrain: Terrain, vehicle: Vehicle, x: float, y: float, yaw: float, *,
+                     model: str = 'wheel', iterations: Optional[int] = None) -> np.ndarray:
+    """(z, roll, pitch) of the vehicle at one planar pose, as a NumPy array.
+
+    For callers at a message rate (2-D odometry at 50 Hz): one jitted call and one copy to
+    the host, where ``predict_pose``'s eager conversions and three scalar reads cost ~1 ms.
+    """
+    iterations = _check(model, iterations)
+    dtype = _terrain_dtype(terrain)
+    planar = np.array([x, y, yaw], dtype)
+    return np.asarray(_attitude_single(terrain, _geometry(vehicle, dtype), planar,
+                                       model=model, iterations=iterations))
+
+
+@functools.partial(jax.jit, static_argnames=('model', 'iterations'))
+def _attitude_single(terrain, geometry, planar, model, iterations):
+    """Jitted (z, roll, pitch) of one planar pose (x, y, yaw)."""
+    pose = _predict_one(model, iterations, False,
+                        (terrain, geometry, planar[0], planar[1], planar[2]), None)
+    return jnp.stack([pose.z, pose.roll, pose.pitch])
+
+
 def predict_poses(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array,
                   yaw: jax.Array, *, model: str = 'wheel', iterations: Optional[int] = None,
                   warm: Any = None, unrolled: bool = False) -> Pose:

@@ -165,7 +165,9 @@ class AttitudeEstimator:
         self._mount = rotation_matrix(*rpy)
         self._reach = footprint_reach(vehicle)
         self._prepare = prepare
-        self._terrain: Optional[tuple[FourierTerrain, pose_model.TerrainGrid]] = None
+        # the patch, its grid, centre x, y and radius, swapped as one reference
+        self._terrain: Optional[tuple[FourierTerrain, pose_model.TerrainGrid, float, float,
+                                      float]] = None
         self._imu_stamp = -math.inf
         self._imu_rp: Optional[tuple[float, float]] = None
         self._gravity: Optional[np.ndarray] = None  # low-passed specific force, IMU frame
@@ -193,7 +195,9 @@ class AttitudeEstimator:
     def set_terrain(self, terrain: Optional[FourierTerrain]) -> None:
         """Use this fitted patch for the pose model from now on (None: keep the last)."""
         if terrain is not None and (self._terrain is None or terrain is not self._terrain[0]):
-            self._terrain = (terrain, self._prepare(terrain))
+            center = np.asarray(terrain.center, dtype=float)  # read once, not per message
+            self._terrain = (terrain, self._prepare(terrain), float(center[0]),
+                             float(center[1]), float(terrain.radius))
 
     def planar(self, state: OdomState) -> bool:
         """Tell whether this odometry is treated as 2-D (by ``mode``)."""
@@ -215,14 +219,11 @@ class AttitudeEstimator:
         """Return (z, roll, pitch, source) of the vehicle resting on the patch at the state."""
         if self._terrain is None:
             return (*self._held, 'level')
-        terrain, grid = self._terrain
-        offset = math.hypot(state.x - float(terrain.center[0]),
-                            state.y - float(terrain.center[1]))
-        if offset + self._reach > float(terrain.radius):
+        _, grid, cx, cy, radius = self._terrain
+        if math.hypot(state.x - cx, state.y - cy) + self._reach > radius:
             return (*self._held, 'held')
-        pose = pose_model.predict_pose(grid, self.vehicle, state.x, state.y, state.yaw,
-                                       model=self.model)
-        values = (float(pose.z), float(pose.roll), float(pose.pitch))
+        values = tuple(float(v) for v in pose_model.predict_attitude(
+            grid, self.vehicle, state.x, state.y, state.yaw, model=self.model))
         if not all(math.isfinite(v) for v in values):
             return (*self._held, 'held')
         self._held = values
@@ -231,5 +232,6 @@ class AttitudeEstimator:
     def warm_up(self, terrain: FourierTerrain) -> None:
         """Compile the grid build and the pose model for ``terrain``'s shapes (at start-up)."""
         grid = self._prepare(terrain)
-        pose_model.predict_pose(grid, self.vehicle, float(terrain.center[0]),
-                                float(terrain.center[1]), 0.0, model=self.model)
+        center = np.asarray(terrain.center, dtype=float)
+        pose_model.predict_attitude(grid, self.vehicle, center[0], center[1], 0.0,
+                                    model=self.model)

@@ -12,7 +12,7 @@ or TwistStamped) and ``diagnostics`` (:mod:`uneven_planner.ros.diagnostics`: ``s
 :mod:`uneven_planner.ros.baseline_params`.
 
 Clouds, odometry and goals are taken as planner_node takes them (the same decoding, frames
-and map), so both see the same height map. A plain node: one SingleThreadedExecutor, timers
+and map), so both see the same height map. A plain node: one executor (``ros.executor``), timers
 on the steady clock (cmd_vel, map update, replan check, diagnostics), replans every
 ``replan_period_s`` of ROS time. Malformed messages are logged and dropped; an exception in a
 callback is logged and commands zero; shutdown (SIGINT / SIGTERM) commands zero.
@@ -37,7 +37,6 @@ import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.signals import SignalHandlerOptions
@@ -54,6 +53,7 @@ from uneven_planner.ros.baseline_params import unknown_names, usage
 from uneven_planner.ros.conversions import check_cloud, cloud_to_xyz, imu_to_sample, make_twist
 from uneven_planner.ros.conversions import make_twist_stamped, odometry_to_state, path_msg
 from uneven_planner.ros.conversions import pose_stamped_to_xy, sec_to_stamp, stamp_to_sec
+from uneven_planner.ros.executor import make_executor
 from uneven_planner.ros.frames import Frames
 from uneven_planner.ros.startup import clock_mismatch
 
@@ -452,7 +452,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     code = 0
     try:
         node = BaselineNode()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)

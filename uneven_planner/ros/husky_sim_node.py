@@ -47,7 +47,6 @@ import numpy as np
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rclpy.signals import SignalHandlerOptions
@@ -59,6 +58,7 @@ from uneven_planner.nav.transforms import rotation_matrix
 from uneven_planner.ros.conversions import make_imu, make_odometry, sec_to_stamp
 from uneven_planner.ros.conversions import twist_stamped_to_vw
 from uneven_planner.ros.conversions import twist_to_vw, xyz_to_cloud
+from uneven_planner.ros.executor import make_executor
 from uneven_planner.ros.params import ParamSpec
 from uneven_planner.sim.drive import SkidSteerDriver
 from uneven_planner.sim.lidar import DEFAULT_MOUNT, Lidar
@@ -471,7 +471,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     node = None
     try:
         node = HuskySimNode()
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         while not stop.is_set():
             executor.spin_once(timeout_sec=0.1)

@@ -35,7 +35,7 @@ when they arrive; goals in another frame (``map``) are looked up in tf2 every pl
 so they follow the map -> odom correction (a full ROS install; the PyPI wheels have no tf2,
 and such goals are dropped there).
 
-Threads: the executor (SingleThreadedExecutor, main thread) runs the subscriptions and three
+Threads: the executor (``ros.executor``, on the main thread) runs the subscriptions and three
 timers on the steady clock (so commands keep coming when sim time stalls): ``cmd_vel``, the
 map update (the newest cloud only) and diagnostics; the planning thread re-plans every
 ``replan_period_s`` of ROS time and applies parameter changes before a cycle.
@@ -60,7 +60,6 @@ from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.signals import SignalHandlerOptions
@@ -81,6 +80,7 @@ from uneven_planner.ros.conversions import check_cloud, cloud_to_xyz, imu_to_sam
 from uneven_planner.ros.conversions import make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
+from uneven_planner.ros.executor import make_executor
 from uneven_planner.ros.frames import Frames, WorldGoal
 from uneven_planner.ros.planner_params import build_settings, NODE_NAME, PARAMETERS
 from uneven_planner.ros.planner_params import PLANNER_NAMES, Settings, SPECS, unknown_names
@@ -767,7 +767,8 @@ class PlannerNode(LifecycleNode):
         stamp = sec_to_stamp(max(report.stamp, 0.0))
         frame = self._p['odom_frame_id']
         self._plan_pub.publish(path_msg(frame, stamp, rows, times=np.maximum(times, 0.0)))
-        if self._p['publish_markers']:
+        # Built only for a listener: the patch's ~2,100 points take ~40 ms of Python a plan.
+        if self._p['publish_markers'] and self._marker_pub.get_subscription_count() > 0:
             self._marker_pub.publish(markers.plan_markers(
                 report, frame, stamp, self.rh.config.patch_radius, self._p['marker_spacing'],
                 self.rh.config.min_tipover_deg))
@@ -804,7 +805,7 @@ def main(argv: Optional[list[str]] = None) -> int:
     code = 0
     try:
         node = PlannerNode(stop=stop)
-        executor = SingleThreadedExecutor()
+        executor = make_executor()
         executor.add_node(node)
         if node.autostart and not node.start() and not stop.is_set():
             print(f'{NODE_NAME}: error: {node.failed}', file=sys.stderr)

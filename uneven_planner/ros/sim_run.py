@@ -165,14 +165,14 @@ def run_sim(run: SimRun) -> dict:
 
 def _watch(run: SimRun, children: list, log_dir: Path) -> dict:
     import rclpy
-    from rclpy.executors import SingleThreadedExecutor
 
+    from uneven_planner.ros.executor import make_executor
     from uneven_planner.ros.sim_monitor import SimMonitor
 
     context = rclpy.Context()
     rclpy.init(context=context)
     monitor = SimMonitor(context, bag_dir=run.bag_dir)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context)
     executor.add_node(monitor)
     try:
         wall0 = time.monotonic()
