@@ -24,7 +24,7 @@
     map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
     cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time
     max_cloud_points: 500000        # larger clouds are dropped
-    publish_markers: true           # ~/markers: patch by height, contacts by tip-over margin
+    publish_markers: true           # ~/markers (while subscribed): patch by height, contacts
     marker_spacing: 0.25            # grid step of the patch marker, m
     diagnostics_period_s: 1.0       # diagnostics period (plus one per replan / status change)
     jax_cache_dir: ''               # '' = ~/.cache/uneven_planner/jax; 'none' = no cache

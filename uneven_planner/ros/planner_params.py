@@ -49,8 +49,8 @@ NODE_PARAMETERS = (
               'the odometry used to transform it', 0.001, 5.0, dynamic=True),
     ParamSpec('max_cloud_points', 500000, 'larger clouds are dropped', 1000, 10000000,
               dynamic=True),
-    ParamSpec('publish_markers', True, 'publish ~/markers (patch, contacts, local goal)',
-              dynamic=True),
+    ParamSpec('publish_markers', True,
+              'publish ~/markers (patch, contacts, local goal) while subscribed', dynamic=True),
     ParamSpec('marker_spacing', 0.25, 'grid step of the patch marker, m', 0.05, 2.0),
     ParamSpec('diagnostics_period_s', 1.0, 'seconds between diagnostics (steady clock; '
               'plus one on every status change)', 0.1, 60.0, dynamic=True),
