@@ -191,12 +191,6 @@ def _ridge_solver(num_frequencies: int):
     return solve
 
 
-def _prepared(points, center, radius, num_frequencies, bin_size, max_points):
-    """Validated, binned and padded fit data (P, 4) and the centre."""
-    local, c = _validated(points, center, radius)
-    return _binned(local, radius, bin_size, num_frequencies, max_points), c
-
-
 def fit_ridge(points, center, radius: float = PATCH_RADIUS,
               num_frequencies: int = DEFAULT_FREQUENCIES, ridge: float = DEFAULT_RIDGE,
               max_points: int = DEFAULT_MAX_POINTS,
@@ -221,7 +215,14 @@ def fit_ridge(points, center, radius: float = PATCH_RADIUS,
         ValueError: for a malformed array or centre, fewer than 2N occupied bins, or normal
             equations that are singular (only possible with ``ridge`` = 0).
     """
-    data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
+    local, c = _validated(points, center, radius)
+    return _ridge_fit(local, c, radius, num_frequencies, ridge, max_points, bin_size)
+
+
+def _ridge_fit(local: np.ndarray, c: np.ndarray, radius: float, num_frequencies: int,
+               ridge: float, max_points: int, bin_size: float) -> FourierTerrain:
+    """:func:`fit_ridge` on points already validated (``_validated``: local rows, centre)."""
+    data = _binned(local, radius, bin_size, num_frequencies, max_points)
     if not np.isfinite(ridge) or ridge < 0.0:
         raise ValueError(f'ridge must be a non-negative number, got {ridge!r}')
     # NumPy scalars, not Python floats: the outputs are then not weakly typed, so functions
@@ -314,7 +315,8 @@ def fit_gradient_descent(points, center, radius: float = PATCH_RADIUS,
     """
     if steps < 0:
         raise ValueError(f'steps must be non-negative, got {steps}')
-    data, c = _prepared(points, center, radius, num_frequencies, bin_size, max_points)
+    local, c = _validated(points, center, radius)
+    data = _binned(local, radius, bin_size, num_frequencies, max_points)
     if init is None:
         lattice = frequency_lattice(num_frequencies)
         dk = lattice_spacing(radius)
@@ -450,9 +452,8 @@ def fit_residual(points, center, radius: float = PATCH_RADIUS,
     """
     if not np.isfinite(spacing) or spacing <= 0.0:
         raise ValueError(f'spacing must be a positive number, got {spacing!r}')
-    base = fit_ridge(points, center, radius=radius, num_frequencies=num_frequencies,
-                     ridge=ridge, bin_size=bin_size)
     local, c = _validated(points, center, radius)
+    base = _ridge_fit(local, c, radius, num_frequencies, ridge, DEFAULT_MAX_POINTS, bin_size)
     residual = _zero_residual(c, np.mod(local[0, :2] + c, spacing), spacing)
     size = residual.coef.shape[0]
     origin = np.asarray(residual.origin)
