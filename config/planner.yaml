@@ -20,7 +20,7 @@
     lidar_rpy: [0.0, 0.0, 0.0]      # LiDAR orientation in base_link, rad, R = Rz Ry Rx
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
     control_rate_hz: 25.0           # cmd_vel rate while a goal is active, steady clock (>= 20)
-    replan_period_s: 0.4            # ROS-time s between cycles (each re-plans): 2.5/s
+    replan_period_s: 0.5            # ROS-time s between cycles (each re-plans); 0.4: >2/s
     map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
     cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time
     max_cloud_points: 500000        # larger clouds are dropped

@@ -41,7 +41,7 @@ NODE_PARAMETERS = (
               'publish cmd_vel as geometry_msgs/TwistStamped instead of Twist'),
     ParamSpec('control_rate_hz', 25.0, 'cmd_vel rate while a goal is active (steady clock)',
               20.0, 200.0),
-    ParamSpec('replan_period_s', 0.4, 'ROS-time seconds between planning cycles (each '
+    ParamSpec('replan_period_s', 0.5, 'ROS-time seconds between planning cycles (each '
               're-plans from the newest fit)', 0.1, 60.0, dynamic=True),
     ParamSpec('map_update_rate_hz', 10.0, 'how often the newest cloud is added to the map '
               '(older unprocessed ones are dropped)', 0.5, 100.0),
