@@ -114,7 +114,7 @@
     # defaults, which test_planner_node checks) --------------------------------------------
     method: gd                      # gd (projected gradient descent, the paper's) | cem
     iterations: 20                  # gd: most outer iterations
-    replan_iterations: 8            # gd: most outer iterations of a warm-started re-plan
+    replan_iterations: 4            # gd: most outer iterations of a warm-started re-plan
     learning_rate: 0.4              # gd: initial Adam step, m of control-point motion
     momentum: 0.9                   # gd: Adam b1
     batch: 100                      # cem: samples per iteration (paper: 100 and 20)

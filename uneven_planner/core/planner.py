@@ -101,7 +101,7 @@ class PlannerConfig:
 
     method: str = 'gd'
     iterations: int = 20
-    replan_iterations: int = 8
+    replan_iterations: int = 4
     learning_rate: float = 0.4
     momentum: float = 0.9
     batch: int = 100

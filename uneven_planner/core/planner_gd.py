@@ -27,9 +27,10 @@ xi_(t+1). Choices, measured on the generated terrains (``sim.terrains``):
   ``iterations``. The best feasible iterate of all starts (all iterates are feasible after
   the projection) is returned. The step test rarely holds before the schedule's end (the
   final step is ``final_lr_fraction`` x 0.4 = 0.02 m = ``xtol``), so a solve warm-started from
-  the previous plan stops after ``replan_iterations`` (8) of the same schedule: over 32
-  re-plans on rocks the best of 20 iterates was the first one in half of them and the best of
-  the first 8 was within 1.2 % of it at p90 (1.7 % at worst).
+  the previous plan stops after ``replan_iterations`` (4) of the same schedule; the next
+  re-plan goes on from its result. Over 32 warm re-plans along plans on rocks, hills, ledges
+  and gully, the cost after 4 iterations was within 2.9 % of the cost after 20 at p90 (4.8 %
+  at worst; 8 iterations: 2.1 %, 4.6 %), the worst margin the same at the median.
 """
 
 from __future__ import annotations
@@ -72,7 +73,7 @@ class GDSettings:
     """
 
     iterations: int = 20
-    replan_iterations: int = 8
+    replan_iterations: int = 4
     learning_rate: float = 0.4
     momentum: float = 0.9
     final_lr_fraction: float = 0.05
