@@ -153,16 +153,22 @@ def test_a_report_already_there_is_reused_and_only_the_rest_is_run(tmp_path):
 @pytest.mark.slow
 def test_one_short_baseline_course_in_the_sim_writes_its_report_and_picture(tmp_path):
     # The real runner, the baseline node (the planner's JAX warm-up alone takes > 60 s):
-    # 6 m on gentle hills, the noise off, on a ROS domain of the campaign's range.
+    # 6 m on gentle hills, the noise off, on a ROS domain of the campaign's range. The
+    # baseline does not always get there: with allow_unknown false it may not cross its
+    # LiDAR's ~2 m blind disc (docs/baseline.md; 1 run in 3 here), so the test asks for a
+    # named outcome, and for the goal only when it says 'reached'.
     short = cl.Course(99, 'hills', 1, (-3.0, 0.0, 0.0), (3.0, 0.0))
     job = cl.Job(short, 'baseline', False)
     (tmp_path / 'runs').mkdir()
     (tmp_path / 'terrains').mkdir()
     save_terrain(tmp_path / 'terrains' / 'hills_1.npz', make_terrain('hills', 1, size=16.0))
     row, wall_s = cl.execute(job, str(tmp_path), 60.0, cl.DOMAIN_BASE + 19)
-    assert row['outcome'] == 'reached', row['planner_message']
-    assert row['final_distance_m'] <= 0.5 and row['min_tipover_angle_deg'] > 10.0
+    assert row['outcome'] in ('reached', 'unreachable', 'stuck'), row['planner_message']
+    if row['outcome'] == 'reached':
+        assert row['final_distance_m'] <= 0.5
+    assert not row['tipped'] and row['min_tipover_angle_deg'] > 10.0
     assert row['replan_latency_p50_ms'] is not None and row['sensing'] == 'off' and wall_s > 0
     saved = json.loads((tmp_path / 'runs' / (job.key + '.json')).read_text())
-    assert saved['straight_m'] == 6.0 and saved['outcome'] == 'reached'
+    assert saved['straight_m'] == 6.0 and saved['outcome'] == row['outcome']
+    assert saved['final_distance_m'] == row['final_distance_m']
     assert (tmp_path / 'runs' / (job.key + '.png')).stat().st_size > 10_000

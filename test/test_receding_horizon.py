@@ -352,6 +352,27 @@ def test_no_progress_backs_off_then_ends_the_goal(terrain_grid):
     assert 'no progress' in rh.outcome.message
 
 
+def test_a_stall_while_new_plans_are_refused_ends_unreachable_with_the_refusal(terrain_grid):
+    # The first plan is followed; then every new plan is refused and the robot stands still
+    # (the followed plan still passes): the verdict names the refusals, not 'stuck'.
+    planner = KinematicPlanner()
+    rh = make_rh(planner, stuck_time_s=3.0, recoveries=0)
+    robot = Robot(terrain_grid, 0.0, 0.0)
+    feed(rh, terrain_grid, robot, 10.0)
+    rh.set_goal((9.0, 0.0), 10.0)
+    assert rh.cycle(10.0).planned
+    planner.fail = PlanningError('goal outside the planning bounds')
+    now, reasons = 10.0, []
+    while now < 20.0 and rh.outcome is None:
+        now += 0.5
+        feed(rh, terrain_grid, robot, now)
+        reasons.append(rh.cycle(now).status.reason)
+        rh.command(now)
+    assert rh.outcome.reason == 'unreachable', rh.outcome.message
+    assert 'new plans refused' in rh.outcome.message
+    assert 'infeasible: goal outside the planning bounds' in rh.outcome.message
+
+
 def test_an_unobserved_goal_ends_unreachable(terrain_grid):
     rh = make_rh(stuck_time_s=2.0, recoveries=0)
     robot = Robot(terrain_grid, 0.0, 0.0)

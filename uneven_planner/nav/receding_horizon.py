@@ -39,7 +39,8 @@ Decisions the paper leaves open:
   point, and once there (or when nothing closer is safe) the goal ends as 'goal_unsafe'.
   Without progress for ``stuck_time_s`` the robot backs off ``recovery_distance`` and
   re-plans, ``recoveries`` times, and then ends the goal as 'goal_unsafe', 'unreachable' (no
-  observed, safe ground or no safe plan towards it) or 'stuck' (plans, but no progress).
+  observed, safe ground, or most new plans of the stall refused) or 'stuck' (plans, but no
+  progress).
 
 Thread safety: one lock guards the inputs, the plan and the controller; the terrain fit and
 the solve run outside it, so a node may call ``command`` from its executor while another
@@ -130,7 +131,9 @@ class RecedingHorizonPlanner:
         self._terminal: Optional[Status] = None
         self._recovering_until = -math.inf
         self._last_local: Optional[LocalGoal] = None
-        self._blocked: Optional[Status] = None  # why the last cycle did not plan, if it failed
+        # Each planning cycle's verdict on a new plan, (time, None if accepted or the refusal),
+        # over the last stuck_time_s: a stall while most were refused ends 'unreachable'.
+        self._verdicts: deque[tuple[float, Optional[Status]]] = deque()
         self._cloud_stamp = -math.inf
         self._clouds_since_fit = 0
         self._terrain: Optional[FourierTerrain] = None
@@ -196,7 +199,7 @@ class RecedingHorizonPlanner:
             self._terminal = None
             self._recovering_until = -math.inf
             self._last_local = None
-            self._blocked = None
+            self._verdicts.clear()
             self._progress.reset(float(stamp))
             if restart:  # else the next cycle re-plans from the followed plan: no stop
                 self._stop(Status('planning', 'new goal: waiting for a plan'))
@@ -559,6 +562,9 @@ class RecedingHorizonPlanner:
             return None
         local = self._last_local
         if action == 'give_up':
+            with self._lock:
+                self._forget_verdicts(now)
+                refused = [status for _, status in self._verdicts if status is not None]
             if local is not None and local.goal_unsafe is not None:
                 status = Status('goal_unsafe', f'{local.goal_unsafe}; no progress towards '
                                 f'it for {self.config.stuck_time_s:g} s')
@@ -566,14 +572,16 @@ class RecedingHorizonPlanner:
                 status = Status('unreachable', f'no way towards the goal, {distance:.2f} m '
                                 f'away, found in {self.config.stuck_time_s:g} s: no observed '
                                 'ground safe to stand on closer to it')
-            elif self._blocked is not None:
-                status = Status('unreachable', f'no safe plan towards the goal, '
-                                f'{distance:.2f} m away, for {self.config.stuck_time_s:g} s '
-                                f'(last: {self._blocked.reason}: {self._blocked.message})')
+            elif 2 * len(refused) > len(self._verdicts):
+                status = Status('unreachable', f'no progress towards the goal, {distance:.2f} m '
+                                f'away, for {self.config.stuck_time_s:g} s: {len(refused)} of '
+                                f'{len(self._verdicts)} new plans refused (last: '
+                                f'{refused[-1].reason}: {refused[-1].message})')
             else:
                 status = Status('stuck', f'no progress towards the goal ({distance:.2f} m '
                                 f'away) for {self.config.stuck_time_s:g} s after '
-                                f'{self.config.recoveries} recoveries')
+                                f'{self.config.recoveries} recoveries ({len(refused)} of '
+                                f'{len(self._verdicts)} new plans refused)')
             with self._lock:
                 if self._epoch == epoch:
                     self._give_up(status)
@@ -629,7 +637,7 @@ class RecedingHorizonPlanner:
             self._warm = result
             self._plan_status = status
             self._plan_for_old_goal = False
-            self._blocked = None
+            self._note_verdict(now, None)
             return self._report(CycleReport(now, status, planned=True, latency_s=latency,
                                             **base))
 
@@ -641,6 +649,7 @@ class RecedingHorizonPlanner:
             with self._lock:
                 if latency is not None:
                     self._record(latency)
+                self._note_verdict(now, status)
                 return self._report(CycleReport(
                     now, Status('ok', f'kept the followed plan (new one: {status.reason}: '
                                 f'{status.message})'), latency_s=latency or 0.0,
@@ -669,8 +678,18 @@ class RecedingHorizonPlanner:
                 return self._report(CycleReport(now, self._plan_status,
                                                 latency_s=latency or 0.0, **base))
             self._stop(status)
-            self._blocked = status
+            self._note_verdict(now, status)
             return self._report(CycleReport(now, status, latency_s=latency or 0.0, **base))
+
+    def _note_verdict(self, now: float, refusal: Optional[Status]) -> None:
+        """Remember this cycle's verdict on a new plan: None accepted, else why not (lock held)."""
+        self._verdicts.append((now, refusal))
+        self._forget_verdicts(now)
+
+    def _forget_verdicts(self, now: float) -> None:
+        """Drop verdicts older than the stall window (lock held)."""
+        while self._verdicts and self._verdicts[0][0] < now - self.config.stuck_time_s:
+            self._verdicts.popleft()
 
     def _record(self, latency: float) -> None:
         """Count a replan and keep its latency (lock held)."""
