@@ -38,7 +38,7 @@ def test_sim_reaches_a_goal_beyond_one_patch(tmp_path):
     proc = subprocess.run(
         [sys.executable, '-m', 'uneven_planner', 'sim', '--terrain', str(terrain),
          '--start', '-4.5,0,0', '--goal', '4.5,0.5', '--timeout', '150',
-         '--out', str(report_path), '--plot', str(plot_path)],
+         '--out', str(report_path), '--plot', str(plot_path), '--bag', str(tmp_path / 'bag')],
         capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads(report_path.read_text())
@@ -52,6 +52,11 @@ def test_sim_reaches_a_goal_beyond_one_patch(tmp_path):
     assert set(report['replan_latency_ms']) == {'p50', 'p95', 'max'}
     assert plot_path.stat().st_size > 10_000
     assert _processes_mentioning(str(terrain)) == []
+    from rosbags.rosbag2 import Reader
+    with Reader(tmp_path / 'bag') as bag:  # every topic recorded, best-effort sensors too
+        counts = {c.topic: c.msgcount for c in bag.connections}
+    assert all(counts.get(t, 0) > 0 for t in ('odom', 'sim/ground_truth', 'imu', 'points',
+                                              'plan', 'cmd_vel', 'goal_pose', '/clock')), counts
 
 
 def _pit_terrain(path, radius=1.6, depth=1.2):

@@ -39,6 +39,7 @@ TOPIC_TYPES = {
     'goal_pose': PoseStamped, 'sim/status': DiagnosticArray, 'diagnostics': DiagnosticArray,
     '/clock': Clock,
 }
+SENSOR_TOPICS = ('points', 'imu')  # published with the sensor-data QoS (best effort)
 
 
 def _type_name(msg_type) -> str:
@@ -95,7 +96,8 @@ class SimMonitor(Node):
             connection = self._bag.add_connection(topic.lstrip('/') if topic != '/clock'
                                                   else '/clock', _type_name(msg_type),
                                                   typestore=typestore)
-            qos = qos_profile_sensor_data if topic == 'points' else QoSProfile(depth=50)
+            # Best-effort publishers (the sim's LiDAR and IMU) match best-effort readers only.
+            qos = qos_profile_sensor_data if topic in SENSOR_TOPICS else QoSProfile(depth=50)
             self.create_subscription(msg_type, topic, self._recorder(connection), qos, raw=True)
 
     def _recorder(self, connection):
