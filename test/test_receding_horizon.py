@@ -330,20 +330,29 @@ def test_local_goal_avoids_ground_unsafe_at_rest_and_an_unsafe_goal_ends_there()
     assert rh.outcome is None and rh.cycle(2.0).planned
 
 
-def test_no_progress_backs_off_then_ends_the_goal(terrain_grid):
-    planner = KinematicPlanner()
-    rh = make_rh(planner, stuck_time_s=3.0, recoveries=1)
+def _standing_still(terrain_grid, planner, until, refusal=None, **settings):
+    """Plan once towards (9, 0), then cycle every 0.5 s to ``until`` with the robot never moving.
+
+    With ``refusal`` every new plan after the first raises it. Returns (rh, reasons).
+    """
+    rh = make_rh(planner, **settings)
     robot = Robot(terrain_grid, 0.0, 0.0)
     feed(rh, terrain_grid, robot, 10.0)
     rh.set_goal((9.0, 0.0), 10.0)
     assert rh.cycle(10.0).planned
+    planner.fail = refusal
     now, reasons = 10.0, []
-    while now < 30.0 and rh.outcome is None:  # the wheels spin: the robot never moves
+    while now < until and rh.outcome is None:  # the wheels spin: the robot never moves
         now += 0.5
         feed(rh, terrain_grid, robot, now)
-        report = rh.cycle(now)
-        reasons.append(report.status.reason)
+        reasons.append(rh.cycle(now).status.reason)
         rh.command(now)
+    return rh, reasons
+
+
+def test_no_progress_backs_off_then_ends_the_goal(terrain_grid):
+    planner = KinematicPlanner()
+    rh, reasons = _standing_still(terrain_grid, planner, 30.0, stuck_time_s=3.0, recoveries=1)
     assert 'recovering' in reasons
     back = [i for i, p in enumerate(planner.problems)
             if world_goal(planner, i)[0] < world_start(planner, i)[0][0] - 0.5]
@@ -355,19 +364,9 @@ def test_no_progress_backs_off_then_ends_the_goal(terrain_grid):
 def test_a_stall_while_new_plans_are_refused_ends_unreachable_with_the_refusal(terrain_grid):
     # The first plan is followed; then every new plan is refused and the robot stands still
     # (the followed plan still passes): the verdict names the refusals, not 'stuck'.
-    planner = KinematicPlanner()
-    rh = make_rh(planner, stuck_time_s=3.0, recoveries=0)
-    robot = Robot(terrain_grid, 0.0, 0.0)
-    feed(rh, terrain_grid, robot, 10.0)
-    rh.set_goal((9.0, 0.0), 10.0)
-    assert rh.cycle(10.0).planned
-    planner.fail = PlanningError('goal outside the planning bounds')
-    now, reasons = 10.0, []
-    while now < 20.0 and rh.outcome is None:
-        now += 0.5
-        feed(rh, terrain_grid, robot, now)
-        reasons.append(rh.cycle(now).status.reason)
-        rh.command(now)
+    rh, _ = _standing_still(terrain_grid, KinematicPlanner(), 20.0,
+                            PlanningError('goal outside the planning bounds'),
+                            stuck_time_s=3.0, recoveries=0)
     assert rh.outcome.reason == 'unreachable', rh.outcome.message
     assert 'new plans refused' in rh.outcome.message
     assert 'infeasible: goal outside the planning bounds' in rh.outcome.message
