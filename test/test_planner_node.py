@@ -338,7 +338,13 @@ def test_a_resent_or_moved_goal_replans_without_stopping(harness):
     h = harness
     target = h.far_goal()
     h.send_goal(target)
-    assert h.spin(30.0, until=h.moving), h.diags[-1]
+
+    def heading_there():  # on its way to this goal, not still turning from the last test's
+        bearing = math.atan2(target[1] - h.y, target[0] - h.x)
+        return (h.moving() and h.diags[-1]['goal'] == f'{target[0]:.2f},{target[1]:.2f}'
+                and math.cos(bearing - h.yaw) > 0.8)
+
+    assert h.spin(30.0, until=heading_there), h.diags[-1]
     first = len(h.cmds)
     replans = int(h.diags[-1]['replans'])
     moved = (target[0], target[1] + 0.4)
@@ -347,7 +353,8 @@ def test_a_resent_or_moved_goal_replans_without_stopping(harness):
         h.spin(1.0)
     commands = [m for _, m in h.cmds[first:]]
     assert len(commands) > 60
-    assert not any(m.linear.x == 0.0 and m.angular.z == 0.0 for m in commands)
+    statuses = [d['status'] for d in h.diags[-40:]]
+    assert not any(m.linear.x == 0.0 and m.angular.z == 0.0 for m in commands), statuses
     assert int(h.diags[-1]['replans']) > replans  # the moved goal was planned to
     assert h.diags[-1]['goal'] == f'{moved[0]:.2f},{moved[1]:.2f}'
 
