@@ -564,6 +564,7 @@ class RecedingHorizonPlanner:
         if action == 'give_up':
             with self._lock:
                 self._forget_verdicts(now)
+                total = len(self._verdicts)
                 refused = [status for _, status in self._verdicts if status is not None]
             if local is not None and local.goal_unsafe is not None:
                 status = Status('goal_unsafe', f'{local.goal_unsafe}; no progress towards '
@@ -572,16 +573,16 @@ class RecedingHorizonPlanner:
                 status = Status('unreachable', f'no way towards the goal, {distance:.2f} m '
                                 f'away, found in {self.config.stuck_time_s:g} s: no observed '
                                 'ground safe to stand on closer to it')
-            elif 2 * len(refused) > len(self._verdicts):
+            elif 2 * len(refused) > total:
                 status = Status('unreachable', f'no progress towards the goal, {distance:.2f} m '
                                 f'away, for {self.config.stuck_time_s:g} s: {len(refused)} of '
-                                f'{len(self._verdicts)} new plans refused (last: '
+                                f'{total} new plans refused (last: '
                                 f'{refused[-1].reason}: {refused[-1].message})')
             else:
                 status = Status('stuck', f'no progress towards the goal ({distance:.2f} m '
                                 f'away) for {self.config.stuck_time_s:g} s after '
                                 f'{self.config.recoveries} recoveries ({len(refused)} of '
-                                f'{len(self._verdicts)} new plans refused)')
+                                f'{total} new plans refused)')
             with self._lock:
                 if self._epoch == epoch:
                     self._give_up(status)
