@@ -345,16 +345,25 @@ def test_a_resent_or_moved_goal_replans_without_stopping(harness):
                 and math.cos(bearing - h.yaw) > 0.8)
 
     assert h.spin(30.0, until=heading_there), h.diags[-1]
-    first = len(h.cmds)
+    first, first_diag = len(h.cmds), len(h.diags)
     replans = int(h.diags[-1]['replans'])
     moved = (target[0], target[1] + 0.4)
+    away = []  # the robot's distance to the goal as each command came
+
+    def note():
+        away.extend([math.hypot(goal[0] - h.x, goal[1] - h.y)] * (len(h.cmds) - first
+                                                                  - len(away)))
+        return False
+
     for goal in (target, target, moved, moved):
         h.send_goal(goal)
-        h.spin(1.0)
-    commands = [m for _, m in h.cmds[first:]]
-    assert len(commands) > 60
-    statuses = [d['status'] for d in h.diags[-40:]]
-    assert not any(m.linear.x == 0.0 and m.angular.z == 0.0 for m in commands), statuses
+        h.spin(1.0, until=note)
+    # Near the goal the plan ends and the robot brakes to rest: judge the drive before that.
+    commands = [m for (_, m), d in zip(h.cmds[first:], away) if d > 1.5]
+    assert len(commands) > 60, away
+    zeros = [i for i, m in enumerate(commands) if m.linear.x == 0.0 and m.angular.z == 0.0]
+    not_ok = [d['status'] for d in h.diags[first_diag:] if d['status'] != 'ok']
+    assert not zeros, (zeros, len(commands), not_ok, h.log.read_text()[-2000:])
     assert int(h.diags[-1]['replans']) > replans  # the moved goal was planned to
     assert h.diags[-1]['goal'] == f'{moved[0]:.2f},{moved[1]:.2f}'
 
