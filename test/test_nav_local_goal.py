@@ -3,7 +3,7 @@
 import numpy as np
 
 from uneven_planner.nav.coverage import CoverageGrid
-from uneven_planner.nav.local_goal import CANDIDATES, choose_local_goal
+from uneven_planner.nav.local_goal import CANDIDATES, choose_local_goal, STOP_ROOM_M
 
 
 def _coverage(keep=lambda p: np.ones(len(p), dtype=bool)):
@@ -13,7 +13,7 @@ def _coverage(keep=lambda p: np.ones(len(p), dtype=bool)):
     return CoverageGrid(points[keep(points)], (0.0, 0.0), 7.0, 0.5)
 
 
-def _choose(goal, coverage, judge=None, start=(0.0, 0.0)):
+def _choose(goal, coverage, judge=None, start=(0.0, 0.0), drop_at=None):
     calls = []
 
     def recording(x, y, yaw):
@@ -23,8 +23,8 @@ def _choose(goal, coverage, judge=None, start=(0.0, 0.0)):
         return np.full(len(x), 40.0), np.zeros(len(x))
 
     local = choose_local_goal(np.asarray(start), np.asarray(goal), coverage, 6.0, recording,
-                              1.0, 0.3, 0.25, 10.0, 0.08)
-    assert calls == [3 * CANDIDATES]  # one fixed shape per cycle
+                              1.0, 0.3, 0.25, 10.0, 0.08, drop_at=drop_at)
+    assert calls == [6 * CANDIDATES]  # one fixed shape per cycle: at and past each point
     return local
 
 
@@ -59,3 +59,24 @@ def test_unsafe_goal_gives_the_closest_safe_point_and_says_why():
     assert 1.0 <= np.hypot(local.point[0] - 3.0, local.point[1]) <= 1.6
     there = _choose((3.0, 0.0), _coverage(), judge, start=local.point)
     assert there.point is None and there.goal_unsafe is not None  # nothing safe is closer
+
+
+def test_a_local_goal_leaves_room_to_stop_short_of_unsafe_ground():
+    def judge(x, y, yaw):  # a drop beyond x = 2.9
+        bad = x > 2.9
+        return np.where(bad, 5.0, 40.0), np.zeros(len(x))
+
+    local = _choose((3.2, 0.0), _coverage(), judge)
+    assert f'{STOP_ROOM_M:g} m past' in local.goal_unsafe
+    # The cell centred at x = 2.75 stands, but rolling 0.3 m on from it does not.
+    assert local.point[0] <= 2.9 - STOP_ROOM_M * np.cos(np.radians(30.0))
+    assert local.point[0] >= 2.0
+
+
+def test_a_local_goal_keeps_a_footprint_and_room_to_stop_off_a_hidden_drop():
+    def drop_at(xy):  # a pit's hidden wall beyond x = 2.9
+        return np.asarray(xy)[:, 0] > 2.9
+
+    local = _choose((3.2, 0.0), _coverage(), drop_at=drop_at)
+    assert 'hidden drop' in local.goal_unsafe and local.goal_observed
+    assert 2.0 <= local.point[0] <= 2.9 - STOP_ROOM_M * np.cos(np.radians(30.0))

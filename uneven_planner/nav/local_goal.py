@@ -8,7 +8,10 @@ observed ground (every coverage cell within the vehicle's reach holds points, an
 to observed ones may be the hidden wall of a pit), and
 the robot can stand there: at rest, for the heading it arrives with (or 30 deg either side),
 the tip-over margin is at least ``min_tipover_deg`` and the four-wheel residual at most
-``max_residual_m`` on the fit (the planner's own pose model, not a slope limit), and the fit
+``max_residual_m`` on the fit (the planner's own pose model, not a slope limit), both there
+and ``STOP_ROOM_M`` further along that heading, where no footprint may meet a hidden drop
+either (``nav.occlusion``; a robot braking at its plan's end may roll a little past it, and
+a local goal at a pit's rim leaves no room for that), and the fit
 follows the observed ground there to ``max_misfit_m`` (a steep wall it smooths over is no
 place to stand). Otherwise
 the local goal is the coverage cell nearest to the goal that passes the same tests and is
@@ -29,9 +32,12 @@ from uneven_planner.nav.coverage import CoverageGrid
 
 CANDIDATES = 32  # goal + nearest cells judged per cycle (a fixed shape: compiled once)
 YAW_OFFSETS = np.radians([0.0, 30.0, -30.0])
+STOP_ROOM_M = 0.3  # the pose this far past a local goal, along the heading, must stand too
 
 # judge(x (M,), y (M,), yaw (M,)) -> (smallest margin deg (M,), residual m (M,)) at rest.
 Judge = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+# drop_at((M, 2) points) -> (M,) whether a footprint there meets a hidden drop.
+DropAt = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -57,7 +63,7 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
                       reach: float, judge: Judge, goal_check_radius: float,
                       min_goal_coverage: float, min_progress: float, min_tipover_deg: float,
                       max_residual_m: float, max_misfit_m: float = np.inf,
-                      footprint: float = 0.5) -> LocalGoal:
+                      footprint: float = 0.5, drop_at: Optional[DropAt] = None) -> LocalGoal:
     """Return the local goal of a cycle planned from ``start`` (see the module docstring).
 
     Points where the terrain model misses the observed ground by more than ``max_misfit_m``
@@ -85,12 +91,18 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
     points = np.vstack([points, np.repeat(goal[None], CANDIDATES - len(points), axis=0)])
     travel = points - start
     heading = np.arctan2(travel[:, 1], travel[:, 0])
-    yaws = heading[:, None] + YAW_OFFSETS[None, :]
-    margin, residual = judge(np.repeat(points[:, 0], len(YAW_OFFSETS)),
-                             np.repeat(points[:, 1], len(YAW_OFFSETS)), yaws.reshape(-1))
-    margin = np.asarray(margin).reshape(CANDIDATES, -1)
-    residual = np.asarray(residual).reshape(CANDIDATES, -1)
-    stands = np.any((margin >= min_tipover_deg) & (residual <= max_residual_m), axis=1)
+    yaws = (heading[:, None] + YAW_OFFSETS[None, :]).reshape(-1)
+    at = np.repeat(points, len(YAW_OFFSETS), axis=0)
+    past = at + STOP_ROOM_M * np.column_stack([np.cos(yaws), np.sin(yaws)])
+    margin, residual = judge(np.concatenate([at[:, 0], past[:, 0]]),
+                             np.concatenate([at[:, 1], past[:, 1]]), np.tile(yaws, 2))
+    # The worse of the two poses, per candidate and yaw.
+    margin = np.asarray(margin).reshape(2, CANDIDATES, -1).min(axis=0)
+    residual = np.asarray(residual).reshape(2, CANDIDATES, -1).max(axis=0)
+    clear = np.ones_like(margin, dtype=bool)
+    if drop_at is not None:
+        clear = ~np.asarray(drop_at(np.vstack([at, past]))).reshape(2, CANDIDATES, -1).any(axis=0)
+    stands = np.any((margin >= min_tipover_deg) & (residual <= max_residual_m) & clear, axis=1)
     misfit = float(coverage.misfit_at(goal[None], goal_check_radius)[0])
     if observed and stands[0] and misfit <= max_misfit_m:
         return LocalGoal(goal, True, goal_observed=True)
@@ -99,9 +111,13 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
         unsafe = (f'the goal is unsafe to stand on: the terrain model misses the ground there '
                   f'by {100 * misfit:.0f} cm (limit {100 * max_misfit_m:g}): too steep or '
                   'rough')
+    elif observed and not clear[0].any():
+        unsafe = (f'the goal is unsafe to stop at: a footprint there or {STOP_ROOM_M:g} m past it '
+                  'meets a hidden drop')
     elif observed:
-        best = int(np.argmax(margin[0]))
-        unsafe = (f'the goal is unsafe to stand on: tip-over margin {margin[0, best]:.1f} deg '
+        best = int(np.argmax(np.where(clear[0], margin[0], -np.inf)))
+        unsafe = (f'the goal is unsafe to stop at (standing there or {STOP_ROOM_M:g} m past '
+                  f'it): tip-over margin {margin[0, best]:.1f} deg '
                   f'(limit {min_tipover_deg:g}), four-wheel residual '
                   f'{100 * residual[0, best]:.1f} cm (limit {100 * max_residual_m:g})')
     safe = np.flatnonzero(valid[1:] & stands[1:])

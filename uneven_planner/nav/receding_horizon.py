@@ -492,7 +492,8 @@ class RecedingHorizonPlanner:
         local = choose_local_goal(np.asarray(start_pos), goal, coverage, cfg.reach,
                                   self._judge(terrain), cfg.goal_check_radius,
                                   cfg.min_goal_coverage, cfg.min_progress, cfg.min_tipover_deg,
-                                  cfg.max_residual_m, cfg.max_misfit_m, self._footprint)
+                                  cfg.max_residual_m, cfg.max_misfit_m, self._footprint,
+                                  None if drops is None else drops.at)
         with self._lock:
             self._last_local = local
         if local.point is None:
