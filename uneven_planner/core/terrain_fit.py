@@ -440,9 +440,12 @@ def fit_residual(points, center, radius: float = PATCH_RADIUS,
     3. Knots without a point get the Gaussian-weighted (``fill_sigma``) mean of the residuals
        around them, faded to zero (the series alone) where no point is within ~2 sigma: holes
        behind crests and beyond the scans fall back to the smooth series without a step.
-    4. The knot residuals are prefiltered with the cubic quasi-interpolant (-1, 8, -1) / 6
-       along each axis, so the spline reproduces cubic residuals exactly instead of smoothing
-       them; the spline then follows features down to ~2 spacings (0.2 m).
+    4. The knot residuals are the spline's control values as they are: the spline smooths
+       them ([1, 4, 1] / 6 along each axis at the knots), so a knot's noise does not become a
+       slope. Interpolating them instead (the cubic quasi-interpolant (-1, 8, -1) / 6 first)
+       turned the robot's own map, whose cells carry centimetres of LiDAR noise and odometry
+       drift, into 45 deg ripples where the ground sloped 7 deg, and the pose solve there
+       into upside-down poses (docs/terrains.md, "Smoothing, not interpolating").
 
     The lattice covers the square of half side ``pose.GRID_HALF_SIZE`` around the centre (the
     patch and the wheels' reach). Arguments as :func:`fit_ridge`.
@@ -512,7 +515,7 @@ def empty_terrain(num_frequencies: Optional[int] = None,
 
 def _residual_coefficients(occupied: np.ndarray, values: np.ndarray, size: int,
                            sigma_knots: float) -> np.ndarray:
-    """B-spline control values (size, size) from residuals at the occupied knots (flat index)."""
+    """B-spline control values (size, size): the occupied knots' residuals, holes filled."""
     known = np.zeros(size * size, dtype=bool)
     known[occupied] = True
     known = known.reshape(size, size)
@@ -524,7 +527,4 @@ def _residual_coefficients(occupied: np.ndarray, values: np.ndarray, size: int,
     # The mean of the residuals around a hole, faded out where its weight falls below that of
     # a point's own half-neighbourhood.
     fade = np.clip(weight / FILL_WEIGHT, 0.0, 1.0)
-    filled = np.where(known, sampled, fade * total / np.maximum(weight, 1e-12))
-    padded = np.pad(filled, 1, mode='edge')
-    rows = (8.0 * padded[1:-1] - padded[:-2] - padded[2:]) / 6.0
-    return (8.0 * rows[:, 1:-1] - rows[:, :-2] - rows[:, 2:]) / 6.0
+    return np.where(known, sampled, fade * total / np.maximum(weight, 1e-12))
