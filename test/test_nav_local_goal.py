@@ -13,7 +13,7 @@ def _coverage(keep=lambda p: np.ones(len(p), dtype=bool)):
     return CoverageGrid(points[keep(points)], (0.0, 0.0), 7.0, 0.5)
 
 
-def _choose(goal, coverage, judge=None, start=(0.0, 0.0), drop_at=None):
+def _choose(goal, coverage, judge=None, start=(0.0, 0.0), blocked=None):
     calls = []
 
     def recording(x, y, yaw):
@@ -23,7 +23,7 @@ def _choose(goal, coverage, judge=None, start=(0.0, 0.0), drop_at=None):
         return np.full(len(x), 40.0), np.zeros(len(x))
 
     local = choose_local_goal(np.asarray(start), np.asarray(goal), coverage, 6.0, recording,
-                              1.0, 0.3, 0.25, 10.0, 0.08, drop_at=drop_at)
+                              1.0, 0.3, 0.25, 10.0, 0.08, blocked=blocked)
     assert calls == [6 * CANDIDATES]  # one fixed shape per cycle: at and past each point
     return local
 
@@ -74,9 +74,10 @@ def test_a_local_goal_leaves_room_to_stop_short_of_unsafe_ground():
 
 
 def test_a_local_goal_keeps_a_footprint_and_room_to_stop_off_a_hidden_drop():
-    def drop_at(xy):  # a pit's hidden wall beyond x = 2.9
+    def blocked(xy, yaw):  # a pit's hidden wall beyond x = 2.9
+        assert len(yaw) == len(xy)
         return np.asarray(xy)[:, 0] > 2.9
 
-    local = _choose((3.2, 0.0), _coverage(), drop_at=drop_at)
+    local = _choose((3.2, 0.0), _coverage(), blocked=blocked)
     assert 'hidden drop' in local.goal_unsafe and local.goal_observed
     assert 2.0 <= local.point[0] <= 2.9 - STOP_ROOM_M * np.cos(np.radians(30.0))

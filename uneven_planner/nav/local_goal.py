@@ -9,9 +9,10 @@ to observed ones may be the hidden wall of a pit), and
 the robot can stand there: at rest, for the heading it arrives with (or 30 deg either side),
 the tip-over margin is at least ``min_tipover_deg`` and the four-wheel residual at most
 ``max_residual_m`` on the fit (the planner's own pose model, not a slope limit), both there
-and ``STOP_ROOM_M`` further along that heading, where no footprint may meet a hidden drop
-either (``nav.occlusion``; a robot braking at its plan's end may roll a little past it, and
-a local goal at a pit's rim leaves no room for that), and the fit
+and ``STOP_ROOM_M`` further along that heading, neither pose's footprint meeting a hidden
+drop nor a wheel standing on hidden ground (``nav.occlusion``: ground the LiDAR had in view
+but never hit, such as a pit's near wall, which the fit bridges with a gentle slope; a
+robot braking at its plan's end may roll a little past it), and the fit
 follows the observed ground there to ``max_misfit_m`` (a steep wall it smooths over is no
 place to stand). Otherwise
 the local goal is the coverage cell nearest to the goal that passes the same tests and is
@@ -36,8 +37,9 @@ STOP_ROOM_M = 0.3  # the pose this far past a local goal, along the heading, mus
 
 # judge(x (M,), y (M,), yaw (M,)) -> (smallest margin deg (M,), residual m (M,)) at rest.
 Judge = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-# drop_at((M, 2) points) -> (M,) whether a footprint there meets a hidden drop.
-DropAt = Callable[[np.ndarray], np.ndarray]
+# blocked((M, 2) points, (M,) yaws) -> (M,) whether the vehicle may not stand there
+# (its footprint meets a hidden drop, a wheel stands on hidden ground).
+Blocked = Callable[[np.ndarray, np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
@@ -63,7 +65,7 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
                       reach: float, judge: Judge, goal_check_radius: float,
                       min_goal_coverage: float, min_progress: float, min_tipover_deg: float,
                       max_residual_m: float, max_misfit_m: float = np.inf,
-                      footprint: float = 0.5, drop_at: Optional[DropAt] = None) -> LocalGoal:
+                      footprint: float = 0.5, blocked: Optional[Blocked] = None) -> LocalGoal:
     """Return the local goal of a cycle planned from ``start`` (see the module docstring).
 
     Points where the terrain model misses the observed ground by more than ``max_misfit_m``
@@ -100,8 +102,9 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
     margin = np.asarray(margin).reshape(2, CANDIDATES, -1).min(axis=0)
     residual = np.asarray(residual).reshape(2, CANDIDATES, -1).max(axis=0)
     clear = np.ones_like(margin, dtype=bool)
-    if drop_at is not None:
-        clear = ~np.asarray(drop_at(np.vstack([at, past]))).reshape(2, CANDIDATES, -1).any(axis=0)
+    if blocked is not None:
+        clear = ~np.asarray(blocked(np.vstack([at, past]), np.tile(yaws, 2))).reshape(
+            2, CANDIDATES, -1).any(axis=0)
     stands = np.any((margin >= min_tipover_deg) & (residual <= max_residual_m) & clear, axis=1)
     misfit = float(coverage.misfit_at(goal[None], goal_check_radius)[0])
     if observed and stands[0] and misfit <= max_misfit_m:
@@ -112,8 +115,8 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
                   f'by {100 * misfit:.0f} cm (limit {100 * max_misfit_m:g}): too steep or '
                   'rough')
     elif observed and not clear[0].any():
-        unsafe = (f'the goal is unsafe to stop at: a footprint there or {STOP_ROOM_M:g} m past it '
-                  'meets a hidden drop')
+        unsafe = (f'the goal is unsafe to stop at: standing there or {STOP_ROOM_M:g} m past it '
+                  'meets a hidden drop or ground the LiDAR never hit')
     elif observed:
         best = int(np.argmax(np.where(clear[0], margin[0], -np.inf)))
         unsafe = (f'the goal is unsafe to stop at (standing there or {STOP_ROOM_M:g} m past '

@@ -87,6 +87,13 @@ class HiddenCells:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
         return grid_index(xy, self.cell, self.origin, self.mask.shape[0])
 
+    def at(self, xy: np.ndarray) -> np.ndarray:
+        """Tell, for each of the (M, 2+) odom points, whether it lies on a hidden cell."""
+        out = np.zeros(len(xy), dtype=bool)
+        ij, inside = self.index(xy)
+        out[inside] = self.mask[ij[inside, 0], ij[inside, 1]]
+        return out
+
     def drops(self, points: np.ndarray, residual: np.ndarray, drop_m: float,
               evidence_radius: float, footprint: float) -> HiddenDrops:
         """Return the hidden drops, dilated by ``footprint`` (m).

@@ -72,7 +72,7 @@ from uneven_planner.nav.gates import check_result, input_gate, margins_ahead, St
 from uneven_planner.nav.horizon_config import PlannerLike, RecedingHorizonConfig
 from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
 from uneven_planner.nav.local_map import RollingMap
-from uneven_planner.nav.occlusion import HiddenDrops, ViewHistory
+from uneven_planner.nav.occlusion import HiddenCells, HiddenDrops, ViewHistory
 from uneven_planner.nav.pose_history import footprint_points, OdomLike, PoseHistory
 from uneven_planner.nav.progress import ProgressMonitor
 from uneven_planner.nav.reference import Reference
@@ -118,6 +118,7 @@ class RecedingHorizonPlanner:
                                 max_range=config.view_max_range, sweep=config.view_sweep)
         self._controller = TrackingController(**self._tracking)
         self._footprint = footprint_reach(vehicle)
+        self._wheels = vehicle.wheel_centers()[:, :2]
         self._progress = ProgressMonitor(config.stuck_time_s, config.stuck_progress_m,
                                          config.recoveries)
         self._odom: Optional[OdomLike] = None
@@ -445,6 +446,25 @@ class RecedingHorizonPlanner:
                                 self.config.max_misfit_m, what)
                 or self._hidden_drop(drops, reference.pos[ahead], what))
 
+    def _blocked(self, hidden: Optional[HiddenCells], drops: Optional[HiddenDrops]
+                 ) -> Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]]:
+        """Return where a local goal cannot be stood on for what the LiDAR never hit, or None.
+
+        A pose (x, y, yaw) is blocked where its footprint meets a hidden drop or one of its
+        wheels stands on a hidden cell.
+        """
+        if hidden is None or drops is None:
+            return None
+
+        def blocked(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+            c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+            wx, wy = self._wheels[:, 0][None], self._wheels[:, 1][None]
+            wheels = np.stack([xy[:, :1] + c * wx - s * wy, xy[:, 1:2] + s * wx + c * wy], -1)
+            on_hidden = hidden.at(wheels.reshape(-1, 2)).reshape(len(xy), -1).any(axis=1)
+            return drops.at(xy) | on_hidden
+
+        return blocked
+
     def _judge(self, terrain: FourierTerrain) -> Callable:
         """Return the at-rest judge of ``nav.local_goal`` on a terrain."""
         return lambda x, y, yaw: self.planner.at_rest(terrain, x, y, yaw)
@@ -493,7 +513,7 @@ class RecedingHorizonPlanner:
                                   self._judge(terrain), cfg.goal_check_radius,
                                   cfg.min_goal_coverage, cfg.min_progress, cfg.min_tipover_deg,
                                   cfg.max_residual_m, cfg.max_misfit_m, self._footprint,
-                                  None if drops is None else drops.at)
+                                  self._blocked(snap['hidden'], drops))
         with self._lock:
             self._last_local = local
         if local.point is None:
