@@ -68,7 +68,7 @@ def test_a_local_goal_leaves_room_to_stop_short_of_unsafe_ground():
 
     local = _choose((3.2, 0.0), _coverage(), judge)
     assert f'{STOP_ROOM_M:g} m past' in local.goal_unsafe
-    # The cell centred at x = 2.75 stands, but rolling 0.3 m on from it does not.
+    # The cell centred at x = 2.75 stands, but rolling STOP_ROOM_M on from it does not.
     assert local.point[0] <= 2.9 - STOP_ROOM_M * np.cos(np.radians(30.0))
     assert local.point[0] >= 2.0
 

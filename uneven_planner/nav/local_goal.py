@@ -33,7 +33,7 @@ from uneven_planner.nav.coverage import CoverageGrid
 
 CANDIDATES = 32  # goal + nearest cells judged per cycle (a fixed shape: compiled once)
 YAW_OFFSETS = np.radians([0.0, 30.0, -30.0])
-STOP_ROOM_M = 0.3  # the pose this far past a local goal, along the heading, must stand too
+STOP_ROOM_M = 0.5  # the pose this far past a local goal, along the heading, must stand too
 
 # judge(x (M,), y (M,), yaw (M,)) -> (smallest margin deg (M,), residual m (M,)) at rest.
 Judge = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
