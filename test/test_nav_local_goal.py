@@ -76,8 +76,19 @@ def test_a_local_goal_leaves_room_to_stop_short_of_unsafe_ground():
 def test_a_local_goal_keeps_a_footprint_and_room_to_stop_off_a_hidden_drop():
     def blocked(xy, yaw):  # a pit's hidden wall beyond x = 2.9
         assert len(yaw) == len(xy)
-        return np.asarray(xy)[:, 0] > 2.9
+        return np.asarray(xy)[:, 0] > 2.9, np.zeros(len(xy), dtype=bool)
 
     local = _choose((3.2, 0.0), _coverage(), blocked=blocked)
     assert 'hidden drop' in local.goal_unsafe and local.goal_observed
     assert 2.0 <= local.point[0] <= 2.9 - STOP_ROOM_M * np.cos(np.radians(30.0))
+
+
+def test_hidden_ground_keeps_local_goals_off_it_but_leaves_the_goal_final():
+    def blocked(xy, yaw):  # the hidden far side of a crest beyond x = 2.9, no drop
+        return np.zeros(len(xy), dtype=bool), np.asarray(xy)[:, 0] > 2.9
+
+    goal = _choose((3.2, 0.0), _coverage(), blocked=blocked)
+    assert goal.final and goal.goal_unsafe is None
+    local = _choose((20.0, 0.0), _coverage(), blocked=blocked)
+    assert not local.final and local.goal_unsafe is None
+    assert 2.0 <= local.point[0] <= 2.9  # (2.75, -2.75): arriving at -75 deg leaves room

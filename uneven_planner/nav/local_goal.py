@@ -9,17 +9,19 @@ to observed ones may be the hidden wall of a pit), and
 the robot can stand there: at rest, for the heading it arrives with (or 30 deg either side),
 the tip-over margin is at least ``min_tipover_deg`` and the four-wheel residual at most
 ``max_residual_m`` on the fit (the planner's own pose model, not a slope limit), both there
-and ``STOP_ROOM_M`` further along that heading, neither pose's footprint meeting a hidden
-drop nor a wheel standing on hidden ground (``nav.occlusion``: ground the LiDAR had in view
-but never hit, such as a pit's near wall, which the fit bridges with a gentle slope; a
-robot braking at its plan's end may roll a little past it), and the fit
-follows the observed ground there to ``max_misfit_m`` (a steep wall it smooths over is no
-place to stand). Otherwise
-the local goal is the coverage cell nearest to the goal that passes the same tests and is
-``min_progress`` closer to the goal than the start, not a point on the straight ray: behind a
-hill or a ditch the ray's last observed point is on its near flank. A goal that is observed
-but fails the standing test is reported unsafe, and the robot heads for the closest safe
-point instead.
+and ``STOP_ROOM_M`` further along that heading (a robot braking at its plan's end may roll
+a little past it), neither pose's footprint meeting a hidden drop (``nav.occlusion``: ground
+the LiDAR had in view but never hit beside observed ground well below the fit, such as a
+pit's near wall, which the fit bridges with a gentle slope), and the fit follows the observed
+ground there to ``max_misfit_m`` (a steep wall it smooths over is no place to stand).
+Otherwise the local goal is the coverage cell nearest to the goal that passes the same tests,
+is ``min_progress`` closer to the goal than the start and has no wheel on hidden ground at
+either pose, not a point on the straight ray: behind a hill or a ditch the ray's last observed
+point is on its near flank. Hidden ground is no hazard by itself (the far side of a smooth
+crest is hidden until the robot is on it), so it does not make the goal unsafe; but a point
+the planner picks for itself keeps off it, or local goals go round a drop's mask to a pit's
+side walls, which the fit bridges too. A goal that is observed but fails the standing test is
+reported unsafe, and the robot heads for the closest safe point instead.
 """
 
 from __future__ import annotations
@@ -37,9 +39,9 @@ STOP_ROOM_M = 0.5  # the pose this far past a local goal, along the heading, mus
 
 # judge(x (M,), y (M,), yaw (M,)) -> (smallest margin deg (M,), residual m (M,)) at rest.
 Judge = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-# blocked((M, 2) points, (M,) yaws) -> (M,) whether the vehicle may not stand there
-# (its footprint meets a hidden drop, a wheel stands on hidden ground).
-Blocked = Callable[[np.ndarray, np.ndarray], np.ndarray]
+# blocked((M, 2) points, (M,) yaws) -> (M,) whether the vehicle at that pose meets what the
+# LiDAR never hit: a hidden drop (first array) and hidden ground under a wheel (second).
+Blocked = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
 @dataclass(frozen=True)
@@ -59,6 +61,28 @@ class LocalGoal:
     goal_unsafe: Optional[str] = None
     goal_observed: bool = False
     message: str = ''
+
+
+def _poses(points: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Return the rest poses judged per point: (P*Y, 2) there, ``STOP_ROOM_M`` past, yaws."""
+    travel = points - start
+    heading = np.arctan2(travel[:, 1], travel[:, 0])
+    yaws = (heading[:, None] + YAW_OFFSETS[None, :]).reshape(-1)
+    at = np.repeat(points, len(YAW_OFFSETS), axis=0)
+    past = at + STOP_ROOM_M * np.column_stack([np.cos(yaws), np.sin(yaws)])
+    return at, past, yaws
+
+
+def _unblocked(blocked: Optional[Blocked], points: np.ndarray, start: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """Return, per point and yaw (P, Y), whether both poses keep off a drop, off hidden ground."""
+    shape = (2, len(points), len(YAW_OFFSETS))
+    if blocked is None:
+        return np.ones(shape[1:], dtype=bool), np.ones(shape[1:], dtype=bool)
+    at, past, yaws = _poses(points, start)
+    drop, hidden = blocked(np.vstack([at, past]), np.tile(yaws, 2))
+    return (~np.asarray(drop).reshape(shape).any(axis=0),
+            ~np.asarray(hidden).reshape(shape).any(axis=0))
 
 
 def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGrid,
@@ -85,27 +109,28 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
               & (coverage.fraction_map(goal_check_radius).reshape(-1) >= min_goal_coverage)
               & (coverage.misfit_map(goal_check_radius).reshape(-1) <= max_misfit_m)
               & (left <= np.hypot(*(start - goal)) - min_progress))
-    order = np.flatnonzero(usable)[np.argsort(left[usable], kind='stable')][:CANDIDATES - 1]
+    clear, seen = _unblocked(blocked, np.vstack([goal[None], centres[usable]]), start)
+    seen[0] = True  # the goal itself may lie on hidden ground; only a drop rules it out
+    # Shortlist cells with a clear heading before judging (a fixed number of) them.
+    cells = np.flatnonzero(usable)
+    ok = (clear[1:] & seen[1:]).any(axis=1)
+    pick = np.flatnonzero(ok)[np.argsort(left[cells[ok]], kind='stable')][:CANDIDATES - 1]
+    order = cells[pick]
+    rows = np.concatenate([[0], 1 + pick, np.zeros(CANDIDATES - 1 - pick.size, dtype=int)])
+    clear, seen = clear[rows], seen[rows]
     points = np.vstack([goal[None], centres[order]])
     valid = np.zeros(CANDIDATES, dtype=bool)
     valid[0] = observed
     valid[1:1 + order.size] = True
     points = np.vstack([points, np.repeat(goal[None], CANDIDATES - len(points), axis=0)])
-    travel = points - start
-    heading = np.arctan2(travel[:, 1], travel[:, 0])
-    yaws = (heading[:, None] + YAW_OFFSETS[None, :]).reshape(-1)
-    at = np.repeat(points, len(YAW_OFFSETS), axis=0)
-    past = at + STOP_ROOM_M * np.column_stack([np.cos(yaws), np.sin(yaws)])
+    at, past, yaws = _poses(points, start)
     margin, residual = judge(np.concatenate([at[:, 0], past[:, 0]]),
                              np.concatenate([at[:, 1], past[:, 1]]), np.tile(yaws, 2))
     # The worse of the two poses, per candidate and yaw.
     margin = np.asarray(margin).reshape(2, CANDIDATES, -1).min(axis=0)
     residual = np.asarray(residual).reshape(2, CANDIDATES, -1).max(axis=0)
-    clear = np.ones_like(margin, dtype=bool)
-    if blocked is not None:
-        clear = ~np.asarray(blocked(np.vstack([at, past]), np.tile(yaws, 2))).reshape(
-            2, CANDIDATES, -1).any(axis=0)
-    stands = np.any((margin >= min_tipover_deg) & (residual <= max_residual_m) & clear, axis=1)
+    stands = np.any((margin >= min_tipover_deg) & (residual <= max_residual_m) & clear & seen,
+                    axis=1)
     misfit = float(coverage.misfit_at(goal[None], goal_check_radius)[0])
     if observed and stands[0] and misfit <= max_misfit_m:
         return LocalGoal(goal, True, goal_observed=True)
@@ -116,7 +141,8 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
                   'rough')
     elif observed and not clear[0].any():
         unsafe = (f'the goal is unsafe to stop at: standing there or {STOP_ROOM_M:g} m past it '
-                  'meets a hidden drop or ground the LiDAR never hit')
+                  'meets a hidden drop (ground the LiDAR never hit beside ground well below '
+                  'the terrain model)')
     elif observed:
         best = int(np.argmax(np.where(clear[0], margin[0], -np.inf)))
         unsafe = (f'the goal is unsafe to stop at (standing there or {STOP_ROOM_M:g} m past '

@@ -70,7 +70,7 @@ from uneven_planner.nav.gates import check_attitude, check_hidden_drop, check_ma
 from uneven_planner.nav.gates import check_misfit
 from uneven_planner.nav.gates import check_result, input_gate, margins_ahead, Status
 from uneven_planner.nav.horizon_config import PlannerLike, RecedingHorizonConfig
-from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
+from uneven_planner.nav.local_goal import Blocked, choose_local_goal, LocalGoal
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.occlusion import HiddenCells, HiddenDrops, ViewHistory
 from uneven_planner.nav.pose_history import footprint_points, OdomLike, PoseHistory
@@ -447,21 +447,21 @@ class RecedingHorizonPlanner:
                 or self._hidden_drop(drops, reference.pos[ahead], what))
 
     def _blocked(self, hidden: Optional[HiddenCells], drops: Optional[HiddenDrops]
-                 ) -> Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]]:
-        """Return where a local goal cannot be stood on for what the LiDAR never hit, or None.
+                 ) -> Optional[Blocked]:
+        """Return the ``nav.local_goal.Blocked`` test of the LiDAR's hidden ground, or None.
 
-        A pose (x, y, yaw) is blocked where its footprint meets a hidden drop or one of its
-        wheels stands on a hidden cell.
+        For each pose (x, y, yaw): whether its footprint meets a hidden drop, and whether one
+        of its wheels stands on a hidden cell.
         """
         if hidden is None or drops is None:
             return None
 
-        def blocked(xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        def blocked(xy: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
             c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
             wx, wy = self._wheels[:, 0][None], self._wheels[:, 1][None]
             wheels = np.stack([xy[:, :1] + c * wx - s * wy, xy[:, 1:2] + s * wx + c * wy], -1)
             on_hidden = hidden.at(wheels.reshape(-1, 2)).reshape(len(xy), -1).any(axis=1)
-            return drops.at(xy) | on_hidden
+            return drops.at(xy), on_hidden
 
         return blocked
 
