@@ -333,9 +333,12 @@ def test_goal_in_the_base_frame_is_relative_to_the_robot(harness):
     assert h.spin(3.0, until=moved), (expected, h.diags[-1]['goal'])
 
 
-@pytest.mark.slow
-def test_a_resent_or_moved_goal_replans_without_stopping(harness):
-    h = harness
+def _drive_with_resent_and_moved_goals(h):
+    """Send the far goal, then (once on its way) it twice more and a moved one twice.
+
+    Returns the commands sent while the robot was more than 1.5 m from the goal, their zero
+    indices, the non-ok statuses since the resends began, and the replans before them.
+    """
     target = h.far_goal()
     h.send_goal(target)
 
@@ -363,7 +366,18 @@ def test_a_resent_or_moved_goal_replans_without_stopping(harness):
     assert len(commands) > 60, away
     zeros = [i for i, m in enumerate(commands) if m.linear.x == 0.0 and m.angular.z == 0.0]
     not_ok = [d['status'] for d in h.diags[first_diag:] if d['status'] != 'ok']
-    assert not zeros, (zeros, len(commands), not_ok, h.log.read_text()[-2000:])
+    return moved, zeros, not_ok, replans
+
+
+@pytest.mark.slow
+def test_a_resent_or_moved_goal_replans_without_stopping(harness):
+    h = harness
+    moved, zeros, not_ok, replans = _drive_with_resent_and_moved_goals(h)
+    if zeros and {'stale_odom', 'no_cloud'} & set(not_ok):
+        # The node stopped for inputs it got late (a clean-clone CI run on the 2-core machine
+        # saw odometry 0.52 s old and a cloud 2.6 s old there), not for the goals: drive again.
+        moved, zeros, not_ok, replans = _drive_with_resent_and_moved_goals(h)
+    assert not zeros, (zeros, not_ok, h.log.read_text()[-2000:])
     assert int(h.diags[-1]['replans']) > replans  # the moved goal was planned to
     assert h.diags[-1]['goal'] == f'{moved[0]:.2f},{moved[1]:.2f}'
 
