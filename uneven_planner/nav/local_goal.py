@@ -39,8 +39,8 @@ STOP_ROOM_M = 0.5  # the pose this far past a local goal, along the heading, mus
 
 # judge(x (M,), y (M,), yaw (M,)) -> (smallest margin deg (M,), residual m (M,)) at rest.
 Judge = Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
-# blocked((M, 2) points, (M,) yaws) -> (M,) whether the vehicle at that pose meets what the
-# LiDAR never hit: a hidden drop (first array) and hidden ground under a wheel (second).
+# blocked((M, 2) points, (M,) yaws) -> two (M,) arrays: whether the vehicle at each pose
+# meets a hidden drop, and whether a wheel there stands on hidden ground (never hit).
 Blocked = Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
 
 
