@@ -21,6 +21,7 @@
     twist_stamped: false            # true: cmd_vel is geometry_msgs/TwistStamped
     control_rate_hz: 25.0           # cmd_vel rate while a goal is active, steady clock (>= 20)
     replan_period_s: 0.5            # ROS-time s between cycles (each re-plans); 0.4: >2/s
+    max_check_age_s: 0.0            # s, command only while the last check is this fresh (0: 2 x period)
     map_update_rate_hz: 10.0        # newest cloud into the map this often; older ones dropped
     cloud_pose_max_gap_s: 0.1       # a sensor-frame cloud needs odometry this close in time
     max_cloud_points: 500000        # larger clouds are dropped
@@ -75,7 +76,8 @@
     nominal_speed: 0.8              # m/s, plan horizons sized for it (0: fixed 19.8 s)
     nominal_accel: 0.4              # m/s^2, ramps of that sizing
     min_horizon_s: 2.0              # s, shortest plan horizon
-    max_tracking_error: 0.75        # m, farther from the reference: plan from odometry
+    max_tracking_error: 0.25        # m, farther from the reference: plan from odometry
+    brake_decel: 1.0                # m/s^2, ordinary stops brake at this rate (plans checked under it)
     refit_distance: 0.5             # m, re-use the fit this close when no cloud came
     accel_time_constant_s: 0.3      # s, low-pass of the odometry acceleration estimate
     max_start_accel: 1.0            # m/s^2, clip of that estimate

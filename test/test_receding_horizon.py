@@ -77,10 +77,10 @@ class KinematicPlanner:
         xi = transform_xi(xi, frame, WORLD)
         pos, vel, acc = (np.asarray(a) for a in trajectory.evaluate(self.basis, xi, scale))
         k = self.basis.num_steps
-        poses = SimpleNamespace(z=np.asarray(height(terrain, pos[:, 0], pos[:, 1])),
-                                roll=np.zeros(k), pitch=np.zeros(k), residual=np.zeros(k))
+        yaw = np.asarray(trajectory.robust_heading(vel))
+        poses = flat_poses(terrain, pos, yaw)
         fields = {'times': np.asarray(self.basis.times) / scale, 'pos': pos, 'vel': vel,
-                  'acc': acc, 'yaw': np.asarray(trajectory.robust_heading(vel)),
+                  'acc': acc, 'yaw': yaw,
                   'poses': poses, 'theta': np.full((k, 4), 0.6), 'ok': True, 'xi': xi,
                   'problem': problem, 'frame': WORLD}
         fields.update(self.override)
@@ -94,6 +94,19 @@ class KinematicPlanner:
         if self.rest is not None:
             return self.rest(x, y, yaw)
         return np.full(np.shape(x), 40.0), np.zeros(np.shape(x))
+
+
+def flat_poses(terrain, pos, yaw):
+    """Level poses on the terrain's height under each position, wheels on that plane."""
+    k = len(pos)
+    z = np.asarray(height(terrain, pos[:, 0], pos[:, 1]))
+    wheels = VEHICLE.wheel_centers()[:, :2]
+    c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+    contacts = np.stack([pos[:, :1] + c * wheels[:, 0] - s * wheels[:, 1],
+                         pos[:, 1:] + s * wheels[:, 0] + c * wheels[:, 1],
+                         np.repeat(z[:, None] - VEHICLE.base_link_height, 4, axis=1)], -1)
+    return SimpleNamespace(z=z, roll=np.zeros(k), pitch=np.zeros(k), residual=np.zeros(k),
+                           contacts=contacts)
 
 
 def world_goal(planner, index=-1):
@@ -184,8 +197,24 @@ def drive(rh, grid, robot, goal, limit_s=120.0):
         robot.step(v, omega, dt)
         now += dt
     assert math.hypot(robot.x - goal[0], robot.y - goal[1]) <= 0.3, (now, reports[-1])
-    assert rh.command(now + dt)[:2] == (0.0, 0.0)
+    # Reached: the robot brakes to rest at brake_decel, no faster (an ordinary stop).
+    speeds = [abs(rh.command(now + k * dt)[0]) for k in range(1, 21)]
+    assert speeds[-1] == 0.0 and all(b <= a for a, b in zip(speeds, speeds[1:])), speeds
+    assert all(a - b <= rh.config.brake_decel * dt + BRAKE_SNAP
+               for a, b in zip(speeds, speeds[1:]))
     return reports
+
+
+BRAKE_SNAP = 0.05  # m/s: a braking command this slow becomes zero (nav.braking)
+
+
+def assert_brakes(rh, now, dt=0.05):
+    """Assert the commands from ``now`` ramp down at brake_decel to rest, not faster."""
+    speeds = [abs(rh.command(now + k * dt)[0]) for k in range(0, 41)]
+    assert speeds[-1] == 0.0, speeds
+    for a, b in zip(speeds, speeds[1:]):
+        assert b <= a and a - b <= rh.config.brake_decel * dt + BRAKE_SNAP, speeds
+    return speeds
 
 
 def test_drives_to_a_far_goal_through_local_goals_and_stops(terrain_grid):
@@ -441,7 +470,7 @@ def test_unsafe_only_counts_within_the_safety_horizon(terrain_grid):
 
 
 def test_replan_continues_from_the_reference_state(terrain_grid):
-    rh, robot, planner = started(terrain_grid, replan_lead_s=0.4)
+    rh, robot, planner = started(terrain_grid, replan_lead_s=0.4, max_check_age_s=5.0)
     rh.set_goal((9.0, 0.0), 10.0)
     first = rh.cycle(10.0)
     assert first.planned and not first.is_final
@@ -515,7 +544,7 @@ def test_every_cycle_replans_and_the_followed_plan_is_rechecked(terrain_grid):
     planner.recheck = np.full((100, 4), math.radians(3.0))
     report = rh.cycle(now + 0.1)
     assert report.status.reason == 'unsafe' and 'newest terrain' in report.status.message
-    assert rh.command(now + 0.15)[:2] == (0.0, 0.0)
+    assert assert_brakes(rh, now + 0.15)[0] > 0.3  # an ordinary stop brakes from speed
     # A new plan that passes replaces a followed plan that no longer does.
     planner.override = {}
     assert rh.cycle(now + 0.2).planned

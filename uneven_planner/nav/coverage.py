@@ -48,6 +48,13 @@ class CoverageGrid:
         ij += self._n
         return ij, np.all((ij >= 0) & (ij < self._occupied.shape[0]), axis=1)
 
+    def observed_at(self, xy: np.ndarray) -> np.ndarray:
+        """Tell, for each of the (M, 2+) points, whether its cell holds map points."""
+        ij, inside = self._cells(xy)
+        out = np.zeros(len(ij), dtype=bool)
+        out[inside] = self._occupied[ij[inside, 0], ij[inside, 1]]
+        return out
+
     def add_misfit(self, points: np.ndarray, misfit: np.ndarray) -> None:
         """Keep, per cell, the largest misfit (m) of the (M, 2+) points in it."""
         ij, inside = self._cells(points)

@@ -1,15 +1,20 @@
 """What may stop the robot: the input gate, and the checks every plan passes (new or kept).
 
-The robot moves only while the status is 'ok' (or 'recovering', backing off): stale or
-missing inputs, a reached or given-up goal, and a plan that fails its checks all command
-(0, 0) with the reason. A plan passes when it is finite, the optimiser says ok, and over the
-next ``safety_horizon_s`` (all of it for a plan to the goal) its smallest tip-over margin is
-at least ``min_tipover_deg``, its four-wheel residual at most ``max_residual_m``, its
-predicted roll and pitch at most ``max_attitude_deg`` (the grade the base can hold) and the
-terrain model's misfit to the observed points around its path at most ``max_misfit_m``, and
-its footprint meets no hidden drop (``nav.occlusion``: ground the LiDAR had in view but never
-hit, beside observed ground well below the model). A kept plan is checked again, from the
-present on, against every new terrain fit.
+The robot moves only while the status is 'ok' (or 'recovering', backing off): an engaged
+emergency stop, stale or missing inputs, a reached or given-up goal, a followed plan whose
+last check is older than ``max_check_age_s`` ('stale_check') and a plan that fails its
+checks all brake the robot to rest (``nav.braking``) with the reason. A plan passes when it
+is finite, the optimiser says ok, and over the next ``safety_horizon_s`` (all of it for a
+plan to the goal) its smallest tip-over margin is at least ``min_tipover_deg`` (also when
+braking at ``brake_decel`` from any point of it), its four-wheel residual at most
+``max_residual_m``, its predicted roll and pitch at most ``max_attitude_deg`` (the grade the
+base can hold) and the terrain model's misfit to the observed points around its path at
+most ``max_misfit_m`` (the footprint dilated by the robot's distance from the plan it
+follows), and no footprint along all of it meets a hidden drop (``nav.occlusion``: ground
+the LiDAR had in view but never hit, beside observed ground well below the model). A plan
+that leaves from rest is checked at rest over the turn in place onto it; a back-off also
+keeps every wheel on observed ground. A kept plan, a back-off included, is checked again,
+from the present on, against every new terrain fit (``nav.receding_horizon``).
 """
 
 from __future__ import annotations
@@ -21,9 +26,9 @@ from typing import Any, Optional
 import numpy as np
 
 # Reasons, most urgent first; every one but 'ok', 'recovering' and 'planning' commands (0, 0).
-REASONS = ('no_odom', 'stale_odom', 'no_goal', 'reached', 'goal_unsafe', 'unreachable',
-           'stuck', 'no_cloud', 'low_coverage', 'infeasible', 'unsafe', 'planner_error',
-           'planning', 'recovering', 'ok')
+REASONS = ('emergency_stop', 'no_odom', 'stale_odom', 'no_goal', 'reached', 'goal_unsafe',
+           'unreachable', 'stuck', 'no_cloud', 'stale_check', 'low_coverage', 'infeasible',
+           'unsafe', 'planner_error', 'planning', 'recovering', 'ok')
 # Reasons that end a goal: the robot stays stopped until a new goal (the run's outcome).
 TERMINAL = ('goal_unsafe', 'unreachable', 'stuck')
 

@@ -65,7 +65,14 @@ class RecedingHorizonConfig:
         min_horizon_s: the shortest horizon.
         replan_lead_s: a new plan starts at least this far after the cycle's time (more when
             recent replans took longer), so the old plan is followed while the solver runs.
-        max_tracking_error: beyond this distance from the reference, plan from odometry.
+        max_tracking_error: beyond this distance from the reference, plan from odometry
+            (the plan then starts where the robot is, so what was checked is what it drives).
+        max_check_age_s: a command is sent only while the followed plan passed its checks
+            on a terrain fit at most this old (the node: 2 x ``replan_period_s``); past it
+            the robot brakes to rest with 'stale_check' (a stalled or late planning cycle).
+        brake_decel: ordinary stops brake at this rate, m/s^2 (``nav.braking``), and every
+            plan's tip-over margin is checked under it; ``~/stop`` and the emergency stop
+            stop hard.
         refit_distance: re-use the last terrain fit while the robot is within this distance
             of its centre and no cloud arrived since.
         accel_time_constant_s: low-pass time constant of the odometry acceleration estimate.
@@ -109,7 +116,9 @@ class RecedingHorizonConfig:
     nominal_accel: float = 0.4
     min_horizon_s: float = 2.0
     replan_lead_s: float = 0.3
-    max_tracking_error: float = 0.75
+    max_tracking_error: float = 0.25
+    max_check_age_s: float = 1.0
+    brake_decel: float = 1.0
     refit_distance: float = 0.5
     accel_time_constant_s: float = 0.3
     max_start_accel: float = 1.0
@@ -124,6 +133,7 @@ class RecedingHorizonConfig:
                      'goal_check_radius', 'min_progress', 'odom_timeout_s',
                      'cloud_timeout_s', 'goal_tolerance', 'safety_horizon_s',
                      'max_tracking_error', 'accel_time_constant_s', 'max_residual_m',
+                     'max_check_age_s', 'brake_decel',
                      'region_half_width', 'nominal_accel', 'min_horizon_s', 'stuck_time_s',
                      'stuck_progress_m', 'recovery_distance', 'max_misfit_m',
                      'max_attitude_deg', 'view_cell', 'view_max_range', 'view_sweep',

@@ -15,6 +15,10 @@ a *hidden drop* when observed points within ``evidence_radius`` of it lie more t
 ``drop_m`` below the terrain model (the fit smooths over the drop it cannot see). Cells never
 in view (the blind disc at the start, the rings' gaps at range, ground the robot passed at a
 constant range) get the benefit of the doubt.
+
+Drops are latched: :meth:`ViewHistory.latch` keeps the cells of every drop found, with its
+depth, in the odom grid until the ground there is hit, so a drop whose evidence is lost in
+one cycle (a subsample, a pruned map, a changed view) still refuses plans in the next.
 """
 
 from __future__ import annotations
@@ -49,13 +53,14 @@ class HiddenDrops:
     """Cells within a footprint of a hidden drop, and how deep its evidence is."""
 
     def __init__(self, near: np.ndarray, origin: np.ndarray, cell: float, cells: int,
-                 depth_m: float) -> None:
-        """Keep the mask of cells near a drop (grid ``origin`` index, ``cell`` m)."""
+                 depth_m: float, drop: np.ndarray) -> None:
+        """Keep the masks of the drop's cells and those near it (grid ``origin``, ``cell`` m)."""
         self.near = near
         self.origin = origin
         self.cell = cell
         self.cells = cells
         self.depth_m = depth_m
+        self.drop = drop
 
     def at(self, xy: np.ndarray) -> np.ndarray:
         """Tell, for each of the (M, 2+) odom points, whether a footprint there meets a drop."""
@@ -72,16 +77,18 @@ class HiddenCells:
     """Hidden cells on a square grid of ``cell`` m whose cell [0, 0] has index ``origin``.
 
     ``mask`` holds the hidden cells, ``empty`` every cell of the patch with no return
-    (hidden or never in view).
+    (hidden or never in view), ``latched`` the depth (m, 0: none) of drops found earlier
+    whose cells are still empty.
     """
 
     def __init__(self, mask: np.ndarray, empty: np.ndarray, origin: np.ndarray,
-                 cell: float) -> None:
+                 cell: float, latched: Optional[np.ndarray] = None) -> None:
         """Keep the (S, S) masks, the grid's index origin and its cell edge."""
         self.mask = mask
         self.empty = empty
         self.origin = origin
         self.cell = cell
+        self.latched = np.zeros(mask.shape) if latched is None else latched
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
@@ -103,15 +110,16 @@ class HiddenCells:
         drop where such a point more than ``drop_m`` below the model lies within
         ``evidence_radius`` of it. The drop then takes in the empty cells within
         ``evidence_radius`` of it that connect to it, hidden or not: beside a pit's hidden
-        near wall, its side walls never in view are as suspect.
+        near wall, its side walls never in view are as suspect. Latched cells are part of
+        the drop whatever the evidence of this cycle.
         """
         below = np.zeros(self.mask.shape)
         ij, inside = self.index(points)
         np.minimum.at(below, (ij[inside, 0], ij[inside, 1]),
                       np.asarray(residual, dtype=float)[inside])
         evidence = below < -drop_m
-        cells, depth = 0, 0.0
-        near = np.zeros(self.mask.shape, dtype=bool)
+        depth = 0.0
+        drop = np.zeros(self.mask.shape, dtype=bool)
         if self.mask.any() and evidence.any():
             reach = evidence_radius / self.cell
             labels, _ = ndimage.label(self.mask, structure=np.ones((3, 3), dtype=bool))
@@ -121,10 +129,14 @@ class HiddenCells:
                 grown, _ = ndimage.label(drop | (self.empty & _within(drop, reach)),
                                          structure=np.ones((3, 3), dtype=bool))
                 drop = np.isin(grown, np.unique(grown[drop]))
-                cells = int(np.count_nonzero(drop))
                 depth = float(-below[evidence & _within(drop, reach)].min())
-                near = _within(drop, footprint / self.cell)
-        return HiddenDrops(near, self.origin, self.cell, cells, depth)
+        held = self.latched > 0.0
+        if held.any():
+            drop |= held
+            depth = max(depth, float(self.latched[held].max()))
+        cells = int(np.count_nonzero(drop))
+        near = _within(drop, footprint / self.cell) if cells else np.zeros(drop.shape, bool)
+        return HiddenDrops(near, self.origin, self.cell, cells, depth, drop)
 
 
 class ViewHistory:
@@ -151,6 +163,7 @@ class ViewHistory:
         size = 2 * self._n
         self._near = np.full((size, size), np.inf)
         self._far = np.full((size, size), -np.inf)
+        self._drop = np.zeros((size, size))
 
     def _follow(self, robot: np.ndarray) -> None:
         """Re-centre the grid on the robot once it has moved far enough, keeping the overlap."""
@@ -161,6 +174,7 @@ class ViewHistory:
         size = 2 * self._n
         near = np.full((size, size), np.inf)
         far = np.full((size, size), -np.inf)
+        drop = np.zeros((size, size))
         if self._origin is not None:
             shift = index - self._origin
             lo = np.maximum(shift, 0)
@@ -170,7 +184,8 @@ class ViewHistory:
                 dst = (slice(lo[0] - shift[0], hi[0] - shift[0]),
                        slice(lo[1] - shift[1], hi[1] - shift[1]))
                 near[dst], far[dst] = self._near[src], self._far[src]
-        self._origin, self._near, self._far = index, near, far
+                drop[dst] = self._drop[src]
+        self._origin, self._near, self._far, self._drop = index, near, far, drop
 
     def _centres(self) -> tuple[np.ndarray, np.ndarray]:
         """Return the odom x and y of every cell's centre, (S, 1) and (1, S)."""
@@ -208,4 +223,13 @@ class ViewHistory:
         ij, inside = cells.index(points)
         cells.empty[ij[inside, 0], ij[inside, 1]] = False
         cells.mask = (self._far - self._near >= self.sweep) & cells.empty
+        self._drop[in_disc & ~cells.empty] = 0.0  # a latched drop ends where ground is hit
+        cells.latched = np.where(cells.empty, self._drop, 0.0)
         return cells
+
+    def latch(self, drops: HiddenDrops) -> None:
+        """Keep the cells of ``drops`` (from :meth:`hidden`'s grid) until ground is hit there."""
+        if self._origin is None or drops.drop.shape != self._drop.shape \
+                or not np.array_equal(drops.origin, self._origin):
+            return
+        self._drop[drops.drop] = np.maximum(self._drop[drops.drop], drops.depth_m)

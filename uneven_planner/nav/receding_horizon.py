@@ -64,6 +64,7 @@ from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.braking import Brake, braking_margins
 from uneven_planner.nav.coverage import CoverageGrid, model_residual
 from uneven_planner.nav.cycle_report import CycleReport
 from uneven_planner.nav.gates import check_attitude, check_hidden_drop, check_margins
@@ -84,6 +85,7 @@ _SAME_GOAL = 0.01  # m: a re-sent goal this close is the same goal
 _LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
 _MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
 _MISFIT_POINTS = 4000  # map points the misfit is measured on: ~6 per coarse cell
+_TURN_STEP = math.radians(10.0)  # yaw step of the sweep that checks a turn in place
 
 
 def _spread(points: np.ndarray, count: int) -> np.ndarray:
@@ -117,6 +119,7 @@ class RecedingHorizonPlanner:
                                 min_range=config.view_min_range,
                                 max_range=config.view_max_range, sweep=config.view_sweep)
         self._controller = TrackingController(**self._tracking)
+        self._brake = Brake(config.brake_decel, self._controller.alpha_max)
         self._footprint = footprint_reach(vehicle)
         self._wheels = vehicle.wheel_centers()[:, :2]
         self._progress = ProgressMonitor(config.stuck_time_s, config.stuck_progress_m,
@@ -125,6 +128,10 @@ class RecedingHorizonPlanner:
         self._odom_stamp = -math.inf
         self._accel = np.zeros(2)
         self._goal: Optional[np.ndarray] = None
+        self._goal_id = 0  # incremented by every new, moved or cleared goal
+        self._goal_tag: Any = None  # what the goal was sent as (the node's fixed-frame goal)
+        self._estop = False
+        self._checked_at = -math.inf  # the cycle time of the fit the followed plan passed on
         self._reached = False
         self._goal_moved = False  # set by set_goal; a plan solved before it is dropped
         self._plan_for_old_goal = False  # the followed plan leads to a goal since replaced
@@ -142,7 +149,9 @@ class RecedingHorizonPlanner:
         self._reference: Optional[Reference] = None
         self._pending: Optional[Reference] = None
         self._warm: Any = None
-        self._epoch = 0  # incremented by every stop: a cycle begun before it is discarded
+        # Incremented by every stop: a cycle begun before it changes nothing (with the goal
+        # id, the cycle's token: no stop, cancel or new goal is undone by an older cycle).
+        self._epoch = 0
         self._plan_status = Status('planning', 'waiting for the first plan')
         self._latencies: deque[float] = deque(maxlen=_LATENCY_WINDOW)
         self._replans = 0
@@ -177,21 +186,28 @@ class RecedingHorizonPlanner:
             self._odom_stamp = stamp
             self.history.add(state, stamp)
 
-    def set_goal(self, xy: Sequence[float], stamp: float) -> bool:
+    def set_goal(self, xy: Sequence[float], stamp: float, tag: Any = None,
+                 expect: Optional[int] = None) -> bool:
         """Set the goal (odom x, y); return False for a re-sent current goal (kept as is).
 
         A moved goal keeps the current plan: the next cycle re-plans from its reference, so
         a goal re-published while driving causes no stop. A reached goal sent again counts
-        as new (the robot returns to it if it has left the tolerance).
+        as new (the robot returns to it if it has left the tolerance). ``tag`` is kept with
+        the goal (``goal_state``); with ``expect`` the goal is set only while the goal id is
+        still that one (a moved fixed-frame goal never replaces a newer goal or a stop).
         """
         goal = np.asarray(xy, dtype=float).reshape(-1)[:2]
         if goal.shape != (2,) or not np.all(np.isfinite(goal)):
             raise ValueError(f'goal must be two finite numbers, got {xy!r}')
         with self._lock:
+            if expect is not None and expect != self._goal_id:
+                return False
+            self._goal_tag = tag
             if self._goal is not None and np.hypot(*(goal - self._goal)) < _SAME_GOAL \
                     and not self._reached:
                 return False
             self._goal = goal
+            self._goal_id += 1
             self._goal_moved = True
             self._plan_for_old_goal = True
             restart = self._reached or self._terminal is not None \
@@ -206,14 +222,45 @@ class RecedingHorizonPlanner:
                 self._stop(Status('planning', 'new goal: waiting for a plan'))
             return True
 
-    def clear_goal(self, message: str = 'no goal received yet') -> None:
-        """Forget the goal: the robot stops; ``message`` is the 'no_goal' status's text."""
+    def clear_goal(self, message: str = 'no goal received yet', hard: bool = True) -> None:
+        """Forget the goal: the robot stops; ``message`` is the 'no_goal' status's text.
+
+        ``hard`` (a stop or cancel) commands (0, 0) at once; else the robot brakes to rest.
+        """
         with self._lock:
             self._goal = None
+            self._goal_id += 1
+            self._goal_tag = None
             self._reached = False
             self._no_goal_message = message
             self._terminal = None
             self._stop(Status('planning', 'no goal'))
+            if hard:
+                self._brake.halt()
+
+    def goal_state(self) -> tuple[int, Any, Optional[tuple[float, float]]]:
+        """Return (goal id, tag, odom x and y or None) of the current goal, read together."""
+        with self._lock:
+            return self._goal_id, self._goal_tag, self.goal
+
+    def emergency_stop(self, engaged: bool, now: float) -> bool:
+        """Engage or release the emergency stop; return whether that changed it.
+
+        Engaged: (0, 0) at once, the plan dropped, no planning, the stall clock frozen.
+        Released: the goal (kept) is planned to afresh from odometry, with a full stall window.
+        """
+        with self._lock:
+            if engaged == self._estop:
+                return False
+            self._estop = engaged
+            self._brake.halt()
+            self._recovering_until = -math.inf
+            self._verdicts.clear()
+            self._progress.hold(float(now))
+            self._stop(Status('emergency_stop', 'emergency stop engaged: holding, planning '
+                              'nothing') if engaged else
+                       Status('planning', 'emergency stop released: waiting for a plan'))
+            return True
 
     def reset(self, message: str) -> None:
         """Forget the map, the fit, the odometry and every stamp (a clock jump); keep the goal.
@@ -248,6 +295,8 @@ class RecedingHorizonPlanner:
             self._tracking = tracking
             for name, value in tracking.items():
                 setattr(self._controller, name, float(value))
+            self._brake.decel = config.brake_decel
+            self._brake.alpha = self._controller.alpha_max
             if planner is not None:
                 self.planner = planner
                 self._warm = None
@@ -286,6 +335,8 @@ class RecedingHorizonPlanner:
     def _gate(self, now: float) -> Optional[Status]:
         """Return the problem that forbids motion at ``now``, or None (lock held)."""
         cfg = self.config
+        if self._estop:
+            return Status('emergency_stop', 'emergency stop engaged: holding, planning nothing')
         gate = input_gate(now, self._odom, self._odom_stamp, self._goal, self._cloud_stamp,
                           cfg.odom_timeout_s, math.inf, self._no_goal_message)
         if gate is not None:
@@ -308,6 +359,8 @@ class RecedingHorizonPlanner:
         self._warm = None
         self._plan_for_old_goal = False
         self._epoch += 1
+        self._checked_at = -math.inf
+        self._recovering_until = -math.inf
         self._controller = TrackingController(**self._tracking)
         self._plan_status = status
 
@@ -319,26 +372,41 @@ class RecedingHorizonPlanner:
     # ------------------------------------------------------------------ control
 
     def command(self, now: float) -> tuple[float, float, Status]:
-        """Return (v m/s, omega rad/s, status) for time ``now``; (0, 0) unless it moves."""
+        """Return (v m/s, omega rad/s, status) for time ``now``.
+
+        The controller's command only while the inputs are fresh and the followed plan
+        passed its checks on a fit at most ``max_check_age_s`` old; otherwise the robot
+        brakes to rest (``nav.braking``), or stops at once after a hard stop.
+        """
         with self._lock:
             gate = self._gate(now)
+            following = self._reference is not None or self._pending is not None
+            age = now - self._checked_at
+            if gate is None and following and age > self.config.max_check_age_s:
+                gate = Status('stale_check', f'the followed plan was last checked {age:.2f} s '
+                              f'ago (limit {self.config.max_check_age_s:g} s): the planning '
+                              'cycle is late; braking to rest')
+                self._stop(gate)
+            elif gate is not None and following:
+                self._stop(gate if gate.terminal else Status(
+                    'planning', f'waiting for a new plan after {gate.reason}'))
             if gate is not None:
-                if self._reference is not None or self._pending is not None:
-                    self._stop(gate if gate.terminal else Status(
-                        'planning', f'waiting for a new plan after {gate.reason}'))
-                return 0.0, 0.0, gate
+                return (*self._brake.command(now), gate)
             if self._pending is not None and (self._reference is None
                                               or now >= self._pending.start_time):
-                self._install(self._pending)
+                self._install(self._pending, now)
                 self._pending = None
             if self._reference is None:
-                return 0.0, 0.0, self._plan_status
+                return (*self._brake.command(now), self._plan_status)
             odom = self._odom
             v, omega = self._controller.command(now, odom.x, odom.y, odom.yaw)
+            self._brake.track(now, v, omega)
             return v, omega, self._plan_status
 
-    def _install(self, reference: Reference) -> None:
-        """Hand a plan to the controller (lock held)."""
+    def _install(self, reference: Reference, now: float) -> None:
+        """Hand a plan to the controller, continuing from the last command (lock held)."""
+        if self._reference is None and not self._brake.at_rest:
+            self._controller.resume(now, self._brake.v, self._brake.omega)
         self._controller.set_trajectory(reference.t, reference.pos, reference.vel,
                                         reference.acc, reference.start_time, yaw=reference.yaw)
         self._reference = reference
@@ -406,18 +474,24 @@ class RecedingHorizonPlanner:
                 self.view.observe(robot)
                 hidden = self.view.hidden(points, robot, cfg.patch_radius)
             self._goal_moved = False  # this cycle plans to the newest goal
+            reference = self._pending or self._reference
+            # How far the robot is off the plan it follows: every footprint check is
+            # dilated by it (the robot drives where it is, not where the plan says).
+            slack = 0.0
+            if self._reference is not None:
+                slack = float(np.hypot(*(self._reference.state_at(now)[0] - robot)))
             return None, {
                 'points': points,
                 'odom': odom, 'robot': robot, 'goal': self._goal.copy(),
-                'reference': self._pending or self._reference, 'warm': self._warm,
-                'epoch': self._epoch, 'coverage': coverage, 'map_cells': len(self.map),
-                'hidden': hidden,
+                'reference': reference, 'warm': self._warm, 'slack': slack,
+                'token': (self._epoch, self._goal_id), 'coverage': coverage,
+                'map_cells': len(self.map), 'hidden': hidden,
                 'recovering': now < self._recovering_until,
                 'old_goal_plan': self._plan_for_old_goal}
 
-    def _misfit(self, coverage: CoverageGrid, pos: np.ndarray) -> float:
-        """Return the largest model misfit within the footprint of the positions (m)."""
-        return float(coverage.misfit_at(pos, self._footprint).max(initial=0.0))
+    def _misfit(self, coverage: CoverageGrid, pos: np.ndarray, slack: float) -> float:
+        """Return the largest model misfit within the footprint (plus ``slack``) of positions."""
+        return float(coverage.misfit_at(pos, self._footprint + slack).max(initial=0.0))
 
     def _hidden_drop(self, drops: Optional[HiddenDrops], pos: np.ndarray,
                      what: str) -> Optional[Status]:
@@ -427,24 +501,107 @@ class RecedingHorizonPlanner:
         return check_hidden_drop(drops.at(pos), pos, drops.depth_m, self.config.hidden_drop_m,
                                  what)
 
+    def _braking(self, poses: Any, pos: np.ndarray, yaw: np.ndarray, vel: np.ndarray,
+                 acc: np.ndarray, mask: np.ndarray, what: str) -> Optional[Status]:
+        """Return 'unsafe' where braking at ``brake_decel`` would tip the robot, or None."""
+        cfg = self.config
+        margins = braking_margins(poses, pos, yaw, vel, acc, cfg.brake_decel, self.vehicle)
+        margin = float(np.min(margins[mask]))
+        if margin < cfg.min_tipover_deg:
+            return Status('unsafe', f'tip-over margin {margin:.1f} deg when braking at '
+                          f'{cfg.brake_decel:g} m/s^2 {what} (limit {cfg.min_tipover_deg:g} '
+                          'deg)')
+        return None
+
+    def _ground(self, snap: dict) -> tuple[FourierTerrain, float, Optional[HiddenDrops]]:
+        """Fit the patch, measure the misfit and find the hidden drops (dilated by the slack).
+
+        Raises:
+            ValueError: the terrain fit failed.
+        """
+        cfg = self.config
+        terrain, fit_time = self._fit(snap['robot'])
+        sample = _spread(snap['points'], _MISFIT_POINTS)
+        residual = model_residual(terrain, sample)
+        snap['coverage'].add_misfit(sample, np.abs(residual))
+        drops = None
+        if snap['hidden'] is not None:
+            drops = snap['hidden'].drops(sample, residual, cfg.hidden_drop_m,
+                                         cfg.hidden_drop_radius,
+                                         self._footprint + snap['slack'])
+            with self._lock:
+                self.view.latch(drops)
+        return terrain, fit_time, drops
+
+    def _check_plan(self, result: Any, mask: np.ndarray, snap: dict,
+                    drops: Optional[HiddenDrops], what: str
+                    ) -> tuple[Optional[Status], Optional[float], Optional[float]]:
+        """Every gate a motion passes: (why it is refused or None, its margin, its residual).
+
+        Margins, residual and attitude over ``mask`` (``nav.gates.check_result``), the margin
+        under braking, the misfit around its path (footprint dilated by the tracking error),
+        and no hidden drop along all of it.
+        """
+        cfg = self.config
+        status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
+                                                cfg.max_residual_m, cfg.max_attitude_deg)
+        pos = np.asarray(result.pos)
+        if status is None:
+            status = self._braking(result.poses, pos, np.asarray(result.yaw),
+                                   np.asarray(result.vel), np.asarray(result.acc), mask, what)
+        if status is None:
+            status = check_misfit(self._misfit(snap['coverage'], pos[mask], snap['slack']),
+                                  cfg.max_misfit_m, what)
+        if status is None:
+            status = self._hidden_drop(drops, pos, what)
+        return status, margin, residual
+
+    def _turn_in_place(self, terrain: FourierTerrain, start: Sequence[float], yaw: float,
+                       result: Any) -> Optional[Status]:
+        """Check the turn in place onto a plan that leaves from rest; None if it holds.
+
+        The controller turns the robot from its heading onto the plan's before it drives
+        off, so every heading of that sweep must stand at rest (margin, residual).
+        """
+        cfg = self.config
+        speed = np.hypot(*np.asarray(result.vel).T)
+        moving = np.flatnonzero(speed >= _MOVING)
+        if moving.size == 0:
+            return None
+        turn = (float(np.asarray(result.yaw)[moving[0]]) - yaw + math.pi) % (2 * math.pi) \
+            - math.pi
+        steps = int(math.ceil(abs(turn) / _TURN_STEP))
+        if steps == 0:
+            return None
+        yaws = yaw + turn * np.linspace(0.0, 1.0, steps + 1)
+        x, y = np.full(yaws.shape, float(start[0])), np.full(yaws.shape, float(start[1]))
+        margin, residual = self.planner.at_rest(terrain, x, y, yaws)
+        worst = int(np.argmin(margin))
+        status = check_margins(float(margin[worst]), float(np.max(residual)),
+                               cfg.min_tipover_deg, cfg.max_residual_m,
+                               f'turning in place {math.degrees(turn):.0f} deg onto the plan')
+        return status
+
     def _recheck(self, now: float, reference: Optional[Reference], terrain: FourierTerrain,
-                 coverage: CoverageGrid, drops: Optional[HiddenDrops],
-                 base: dict) -> Optional[Status]:
+                 snap: dict, drops: Optional[HiddenDrops], base: dict) -> Optional[Status]:
         """Check the followed plan from ``now`` on against the newest fit; None if it holds."""
         if reference is None or reference.result is None:
             return None
+        cfg = self.config
         evaluation = self.planner.evaluate(terrain, reference.result)
-        horizon = math.inf if reference.final else self.config.safety_horizon_s
+        horizon = math.inf if reference.final else cfg.safety_horizon_s
         ahead = reference.ahead(now, horizon)
         margin, residual = margins_ahead(evaluation.theta, evaluation.pose.residual, ahead)
         base['kept_min_tipover_deg'] = margin
         what = 'ahead of the followed plan on the newest terrain'
-        return (check_margins(margin, residual, self.config.min_tipover_deg,
-                              self.config.max_residual_m, what)
-                or check_attitude(evaluation.pose, ahead, self.config.max_attitude_deg, what)
-                or check_misfit(self._misfit(coverage, reference.pos[ahead]),
-                                self.config.max_misfit_m, what)
-                or self._hidden_drop(drops, reference.pos[ahead], what))
+        rest = reference.ahead(now, math.inf)
+        return (check_margins(margin, residual, cfg.min_tipover_deg, cfg.max_residual_m, what)
+                or check_attitude(evaluation.pose, ahead, cfg.max_attitude_deg, what)
+                or self._braking(evaluation.pose, reference.pos, reference.yaw,
+                                 reference.vel, reference.acc, ahead, what)
+                or check_misfit(self._misfit(snap['coverage'], reference.pos[ahead],
+                                             snap['slack']), cfg.max_misfit_m, what)
+                or self._hidden_drop(drops, reference.pos[rest], what))
 
     def _blocked(self, hidden: Optional[HiddenCells], drops: Optional[HiddenDrops]
                  ) -> Optional[Blocked]:
@@ -457,17 +614,25 @@ class RecedingHorizonPlanner:
             return None
 
         def blocked(xy: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-            wx, wy = self._wheels[:, 0][None], self._wheels[:, 1][None]
-            wheels = np.stack([xy[:, :1] + c * wx - s * wy, xy[:, 1:2] + s * wx + c * wy], -1)
-            on_hidden = hidden.at(wheels.reshape(-1, 2)).reshape(len(xy), -1).any(axis=1)
-            return drops.at(xy), on_hidden
+            return drops.at(xy), hidden.at(self._wheel_points(xy, yaw)).reshape(
+                len(xy), -1).any(axis=1)
 
         return blocked
+
+    def _wheel_points(self, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """Return the (M * 4, 2) wheel centres of the (M, 2) poses with headings ``yaw``."""
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        wx, wy = self._wheels[:, 0][None], self._wheels[:, 1][None]
+        wheels = np.stack([xy[:, :1] + c * wx - s * wy, xy[:, 1:2] + s * wx + c * wy], -1)
+        return wheels.reshape(-1, 2)
 
     def _judge(self, terrain: FourierTerrain) -> Callable:
         """Return the at-rest judge of ``nav.local_goal`` on a terrain."""
         return lambda x, y, yaw: self.planner.at_rest(terrain, x, y, yaw)
+
+    def _current(self, token: tuple[int, int]) -> bool:
+        """Tell whether no stop and no new goal came since the cycle took ``token`` (lock held)."""
+        return token == (self._epoch, self._goal_id)
 
     def cycle(self, now: float) -> CycleReport:
         """Run one planning cycle at time ``now``; see the module docstring."""
@@ -477,34 +642,28 @@ class RecedingHorizonPlanner:
             return self._report(CycleReport(now, gate, map_cells=snap['map_cells']))
         coverage, robot, reference = snap['coverage'], snap['robot'], snap['reference']
         base = {'map_cells': snap['map_cells'], 'coverage': coverage.patch_fraction}
-        odom, goal = snap['odom'], snap['goal']
+        odom, goal, token = snap['odom'], snap['goal'], snap['token']
         if snap['recovering']:
-            return self._report(CycleReport(now, self._plan_status, **base))
-        verdict = self._progress_verdict(now, float(np.hypot(*(goal - robot))), odom,
-                                         snap['epoch'])
-        if verdict is not None:
-            return self._report(CycleReport(now, verdict, **base))
+            return self._recheck_recovery(now, snap, base)
+        action = self._progress.update(now, float(np.hypot(*(goal - robot))))
+        if action == 'give_up':
+            return self._finish(now, token, self._give_up_status(now, goal, robot), base)
         if coverage.patch_fraction < cfg.min_patch_coverage:
-            return self._fail(now, snap['epoch'], Status(
+            return self._fail(now, token, Status(
                 'low_coverage', f'only {100 * coverage.patch_fraction:.0f}% of the '
                 f'{cfg.patch_radius:g} m patch observed (need '
                 f'{100 * cfg.min_patch_coverage:.0f}%)'), base)
         started = self._clock()
         try:
-            terrain, fit_time = self._fit(robot)
+            terrain, fit_time, drops = self._ground(snap)
         except ValueError as error:
-            return self._fail(now, snap['epoch'],
+            return self._fail(now, token,
                               Status('low_coverage', f'terrain fit failed: {error}'), base)
-        base.update(fit_time_s=fit_time, terrain=terrain)
-        sample = _spread(snap['points'], _MISFIT_POINTS)
-        residual = model_residual(terrain, sample)
-        coverage.add_misfit(sample, np.abs(residual))
-        drops = None
-        if snap['hidden'] is not None:
-            drops = snap['hidden'].drops(sample, residual, cfg.hidden_drop_m,
-                                         cfg.hidden_drop_radius, self._footprint)
-            base['hidden_drop_cells'] = drops.cells
-        kept = self._recheck(now, reference, terrain, coverage, drops, base)
+        base.update(fit_time_s=fit_time, terrain=terrain,
+                    hidden_drop_cells=0 if drops is None else drops.cells)
+        if action == 'recover':
+            return self._recover(now, odom, snap, terrain, drops, base)
+        kept = self._recheck(now, reference, terrain, snap, drops, base)
         # A plan to a goal since replaced is re-planned from, never fallen back on.
         fallback = None if snap['old_goal_plan'] else reference
         start_time, start_pos, start_vel, start_acc, start_yaw = self._start_state(
@@ -519,10 +678,10 @@ class RecedingHorizonPlanner:
         if local.point is None:
             following = fallback is not None and kept is None and now < fallback.end_time
             if local.goal_unsafe is not None and not following:
-                return self._finish(now, snap['epoch'], Status(
+                return self._finish(now, token, Status(
                     'goal_unsafe', f'{local.goal_unsafe}; stopped at the closest safe point, '
                     f'{np.hypot(*(goal - robot)):.2f} m from the goal'), base)
-            return self._keep_or_fail(now, snap['epoch'], kept, fallback, Status(
+            return self._keep_or_fail(now, token, kept, fallback, Status(
                 'low_coverage', local.message), base, self._clock() - started)
         base.update(local_goal=(float(local.point[0]), float(local.point[1])),
                     is_final=local.final)
@@ -542,84 +701,70 @@ class RecedingHorizonPlanner:
             result = self.planner.plan(terrain, problem, warm=snap['warm'], frame=frame)
             solve_time = self._clock() - solve_start
         except (PlanningError, ProjectionError) as error:
-            return self._keep_or_fail(now, snap['epoch'], kept, fallback,
+            return self._keep_or_fail(now, token, kept, fallback,
                                       Status('infeasible', str(error)), base,
                                       self._clock() - started)
         except (ValueError, ArithmeticError, RuntimeError) as error:
-            return self._keep_or_fail(now, snap['epoch'], kept, fallback, Status(
+            return self._keep_or_fail(now, token, kept, fallback, Status(
                 'planner_error', f'{type(error).__name__}: {error}'), base,
                 self._clock() - started)
-        latency = self._clock() - started
         base.update(solve_time_s=solve_time, result=result, start_time=start_time,
                     horizon_s=float(result.times[-1]))
-        whole = local.final
         times = np.asarray(result.times, dtype=float)
-        mask = np.ones(times.shape, dtype=bool) if whole else times <= cfg.safety_horizon_s
-        status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
-                                                cfg.max_residual_m, cfg.max_attitude_deg)
+        mask = np.ones(times.shape, dtype=bool) if local.final else \
+            times <= cfg.safety_horizon_s
+        status, margin, residual = self._check_plan(result, mask, snap, drops,
+                                                    'along the new plan')
         base.update(min_tipover_deg=margin, max_residual_m=residual)
-        if status is None:
-            status = check_misfit(self._misfit(coverage, np.asarray(result.pos)[mask]),
-                                  cfg.max_misfit_m, 'along the new plan')
-        if status is None:
-            status = self._hidden_drop(drops, np.asarray(result.pos)[mask],
-                                       'along the new plan')
+        if status is None and start_yaw is None and np.hypot(*start_vel) < _MOVING:
+            status = self._turn_in_place(terrain, start_pos, odom.yaw, result)
+        latency = self._clock() - started
         if status is not None:
-            return self._keep_or_fail(now, snap['epoch'], kept, fallback, status, base,
-                                      latency)
+            return self._keep_or_fail(now, token, kept, fallback, status, base, latency)
         plan = Reference.from_result(result, start_time, final=local.final)
         target = ('the goal' if local.final else
                   f'local goal ({local.point[0]:.2f}, {local.point[1]:.2f})')
         if local.goal_unsafe is not None:
             target += ', the closest safe point (the goal is unsafe)'
-        return self._accept(now, snap['epoch'], plan, result,
+        return self._accept(now, token, plan, result,
                             Status('ok', f'tracking a plan to {target}'), base, latency)
 
-    def _progress_verdict(self, now: float, distance: float, odom: OdomLike,
-                          epoch: int) -> Optional[Status]:
-        """Start a recovery or give the goal up when progress stalls; None otherwise."""
-        action = self._progress.update(now, distance)
-        if action == 'ok':
-            return None
+    def _give_up_status(self, now: float, goal: np.ndarray, robot: np.ndarray) -> Status:
+        """Return the named outcome of a goal without progress after every recovery."""
+        distance = float(np.hypot(*(goal - robot)))
         local = self._last_local
-        if action == 'give_up':
-            with self._lock:
-                self._forget_verdicts(now)
-                total = len(self._verdicts)
-                refused = [status for _, status in self._verdicts if status is not None]
-            if local is not None and local.goal_unsafe is not None:
-                status = Status('goal_unsafe', f'{local.goal_unsafe}; no progress towards '
-                                f'it for {self.config.stuck_time_s:g} s')
-            elif local is None or local.point is None:
-                status = Status('unreachable', f'no way towards the goal, {distance:.2f} m '
-                                f'away, found in {self.config.stuck_time_s:g} s: no observed '
-                                'ground safe to stand on closer to it')
-            elif 2 * len(refused) > total:
-                status = Status('unreachable', f'no progress towards the goal, {distance:.2f} m '
-                                f'away, for {self.config.stuck_time_s:g} s: {len(refused)} of '
-                                f'{total} new plans refused (last: '
-                                f'{refused[-1].reason}: {refused[-1].message})')
-            else:
-                status = Status('stuck', f'no progress towards the goal ({distance:.2f} m '
-                                f'away) for {self.config.stuck_time_s:g} s after '
-                                f'{self.config.recoveries} recoveries ({len(refused)} of '
-                                f'{total} new plans refused)')
-            with self._lock:
-                if self._epoch == epoch:
-                    self._give_up(status)
-            return status
-        return self._recover(now, odom, epoch)
+        stall = self.config.stuck_time_s
+        with self._lock:
+            self._forget_verdicts(now)
+            total = len(self._verdicts)
+            refused = [status for _, status in self._verdicts if status is not None]
+        if local is not None and local.goal_unsafe is not None:
+            return Status('goal_unsafe', f'{local.goal_unsafe}; no progress towards it for '
+                          f'{stall:g} s')
+        if local is None or local.point is None:
+            return Status('unreachable', f'no way towards the goal, {distance:.2f} m away, '
+                          f'found in {stall:g} s: no observed ground safe to stand on closer '
+                          'to it')
+        if 2 * len(refused) > total:
+            return Status('unreachable', f'no progress towards the goal, {distance:.2f} m '
+                          f'away, for {stall:g} s: {len(refused)} of {total} new plans '
+                          f'refused (last: {refused[-1].reason}: {refused[-1].message})')
+        return Status('stuck', f'no progress towards the goal ({distance:.2f} m away) for '
+                      f'{stall:g} s after {self.config.recoveries} recoveries '
+                      f'({len(refused)} of {total} new plans refused)')
 
-    def _recover(self, now: float, odom: OdomLike, epoch: int) -> Status:
-        """Back off ``recovery_distance`` along the body's heading, reversing, then re-plan."""
+    def _recover(self, now: float, odom: OdomLike, snap: dict, terrain: FourierTerrain,
+                 drops: Optional[HiddenDrops], base: dict) -> CycleReport:
+        """Back off ``recovery_distance`` along the body's heading, reversing, then re-plan.
+
+        The back-off passes every gate a plan passes, and each of its wheels must stay on
+        observed ground (behind the robot lies the LiDAR's blind disc).
+        """
         cfg = self.config
-        robot = np.array([odom.x, odom.y])
+        robot = snap['robot']
         behind = robot - cfg.recovery_distance * np.array([math.cos(odom.yaw),
                                                            math.sin(odom.yaw)])
-        status = Status('recovering', f'no progress for {cfg.stuck_time_s:g} s: backing off '
-                        f'{cfg.recovery_distance:g} m')
         try:
-            terrain, _ = self._fit(robot)
             problem, frame = goal_aligned_problem(
                 tuple(robot), tuple(robot), (0.0, 0.0), (0.0, 0.0), tuple(behind),
                 radius=cfg.patch_radius, margin=cfg.patch_margin,
@@ -631,39 +776,75 @@ class RecedingHorizonPlanner:
             result = self.planner.plan(terrain, problem, frame=frame)
         except (PlanningError, ProjectionError, ValueError, ArithmeticError,
                 RuntimeError) as error:
-            return Status('recovering', f'back-off not planned ({error}); re-planning')
-        check, _, _ = check_result(result, np.ones(len(result.times), dtype=bool),
-                                   cfg.min_tipover_deg, cfg.max_residual_m,
-                                   cfg.max_attitude_deg)
+            return self._report(CycleReport(now, Status(
+                'recovering', f'back-off not planned ({error}); re-planning'), **base))
+        check = self._check_plan(result, np.ones(len(result.times), dtype=bool), snap, drops,
+                                 'along the back-off')[0]
+        if check is None:
+            check = self._unobserved(snap['coverage'], result, 'along the back-off')
         if check is not None:
-            return Status('recovering', f'back-off rejected ({check.message}); re-planning')
+            return self._report(CycleReport(now, Status(
+                'recovering', f'back-off refused ({check.message}); re-planning'), **base))
         plan = Reference.from_result(result, now, final=False)
+        status = Status('recovering', f'no progress for {cfg.stuck_time_s:g} s: backing off '
+                        f'{cfg.recovery_distance:g} m')
         with self._lock:
-            if self._epoch != epoch:
-                return self._plan_status
+            if not self._current(snap['token']):
+                return self._report(CycleReport(now, self._plan_status, **base))
             self._stop(status)
             self._pending = plan
+            self._checked_at = now
             self._recovering_until = plan.end_time
             self._progress.hold(plan.end_time)
-        return status
+        return self._report(CycleReport(now, status, **base))
 
-    def _accept(self, now: float, epoch: int, plan: Reference, result: Any, status: Status,
-                base: dict, latency: float) -> CycleReport:
+    def _unobserved(self, coverage: CoverageGrid, result: Any, what: str) -> Optional[Status]:
+        """Return 'unsafe' where a wheel of the plan would stand on unobserved ground."""
+        wheels = self._wheel_points(np.asarray(result.pos), np.asarray(result.yaw))
+        seen = coverage.observed_at(wheels)
+        if seen.all():
+            return None
+        x, y = wheels[int(np.argmin(seen))]
+        return Status('unsafe', f'a wheel would stand on unobserved ground at ({x:.2f}, '
+                      f'{y:.2f}) {what}')
+
+    def _recheck_recovery(self, now: float, snap: dict, base: dict) -> CycleReport:
+        """Re-check a running back-off on the newest fit: keep it, or stop the robot."""
+        try:
+            terrain, fit_time, drops = self._ground(snap)
+        except ValueError as error:
+            return self._fail(now, snap['token'],
+                              Status('low_coverage', f'terrain fit failed: {error}'), base)
+        base.update(fit_time_s=fit_time, terrain=terrain)
+        reference = snap['reference']
+        kept = self._recheck(now, reference, terrain, snap, drops, base)
+        if kept is None and reference is not None:
+            kept = self._unobserved(snap['coverage'], reference.result, 'along the back-off')
+        if kept is not None:
+            return self._fail(now, snap['token'], kept, base)
+        with self._lock:
+            if self._current(snap['token']):
+                self._checked_at = now
+            return self._report(CycleReport(now, self._plan_status, **base))
+
+    def _accept(self, now: float, token: tuple[int, int], plan: Reference, result: Any,
+                status: Status, base: dict, latency: float) -> CycleReport:
         """Install a checked plan as pending (it takes over at its start time)."""
         with self._lock:
             self._record(latency)
-            if self._epoch != epoch or self._goal_moved:  # stopped, or a newer goal came
+            if not self._current(token) or self._goal_moved:  # stopped, or a newer goal came
                 return self._report(CycleReport(now, self._plan_status, latency_s=latency,
                                                 **base))
             self._pending = plan
             self._warm = result
+            self._checked_at = now
             self._plan_status = status
             self._plan_for_old_goal = False
             self._note_verdict(now, None)
             return self._report(CycleReport(now, status, planned=True, latency_s=latency,
                                             **base))
 
-    def _keep_or_fail(self, now: float, epoch: int, kept: Optional[Status],
+    def _keep_or_fail(self, now: float, token: tuple[int, int], kept: Optional[Status],
                       reference: Optional[Reference], status: Status, base: dict,
                       latency: Optional[float]) -> CycleReport:
         """Keep following a plan that still passes on the newest fit, else stop."""
@@ -671,6 +852,10 @@ class RecedingHorizonPlanner:
             with self._lock:
                 if latency is not None:
                     self._record(latency)
+                if not self._current(token):
+                    return self._report(CycleReport(now, self._plan_status,
+                                                    latency_s=latency or 0.0, **base))
+                self._checked_at = now
                 self._note_verdict(now, status)
                 return self._report(CycleReport(
                     now, Status('ok', f'kept the followed plan (new one: {status.reason}: '
@@ -678,25 +863,26 @@ class RecedingHorizonPlanner:
                     refused=status, **base))
         if kept is not None:
             status = Status(kept.reason, f'{kept.message}; new plan: {status.message}')
-        return self._fail(now, epoch, status, base, latency)
+        return self._fail(now, token, status, base, latency)
 
-    def _finish(self, now: float, epoch: int, status: Status, base: dict) -> CycleReport:
-        """End the goal with a terminal status."""
+    def _finish(self, now: float, token: tuple[int, int], status: Status,
+                base: dict) -> CycleReport:
+        """End the goal with a terminal status (unless a stop or a new goal came since)."""
         with self._lock:
-            if self._epoch == epoch:
+            if self._current(token):
                 self._give_up(status)
             return self._report(CycleReport(now, status, **base))
 
-    def _fail(self, now: float, epoch: int, status: Status, base: dict,
+    def _fail(self, now: float, token: tuple[int, int], status: Status, base: dict,
               latency: Optional[float] = None) -> CycleReport:
         """Stop the robot for a planning failure and report it.
 
-        A stop since the cycle began (``epoch``) already set its own status, which stays.
+        A stop since the cycle began already set its own status, which stays.
         """
         with self._lock:
             if latency is not None:
                 self._record(latency)
-            if self._epoch != epoch:
+            if self._epoch != token[0]:
                 return self._report(CycleReport(now, self._plan_status,
                                                 latency_s=latency or 0.0, **base))
             self._stop(status)

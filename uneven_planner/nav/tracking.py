@@ -135,6 +135,11 @@ class TrackingController:
             self._headings = None
         self._reached = False
 
+    def resume(self, now: float, v: float, omega: float) -> None:
+        """Continue from the command (v, omega) sent at ``now`` (the acceleration limits apply)."""
+        self._last_time = float(now)
+        self._last_cmd = (float(v), float(omega))
+
     def clear(self) -> None:
         """Drop the trajectory: commands brake to zero until the next one."""
         self._t = None

@@ -2,10 +2,11 @@
 
 Subscribes ``points`` (sensor_msgs/PointCloud2, sensor-data QoS), ``odom`` (nav_msgs/Odometry),
 ``goal_pose`` (geometry_msgs/PoseStamped), optionally ``imu`` (sensor_msgs/Imu: roll and pitch
-for 2-D odometry, see :mod:`uneven_planner.nav.attitude`) and ``~/stop`` (std_msgs/Empty; the
-std_srvs/Trigger service ``~/stop`` does the same); publishes ``plan`` (nav_msgs/Path in the
+for 2-D odometry, see :mod:`uneven_planner.nav.attitude`), ``~/stop`` (std_msgs/Empty; the
+std_srvs/Trigger service ``~/stop`` does the same) and ``emergency_stop`` (std_msgs/Bool,
+transient-local "latched" QoS: publish it latched); publishes ``plan`` (nav_msgs/Path in the
 odom frame, 6-DoF poses with the predicted z, roll and pitch), ``cmd_vel``
-(geometry_msgs/Twist, or TwistStamped with ``twist_stamped``), ``~/markers``
+(geometry_msgs/Twist, or TwistStamped with ``twist_stamped``; depth 1), ``~/markers``
 (:mod:`uneven_planner.ros.markers`) and ``diagnostics`` (:mod:`uneven_planner.ros.diagnostics`).
 Parameters: :mod:`uneven_planner.ros.planner_params`.
 
@@ -19,9 +20,15 @@ ends the process with a one-line error. With ``autostart:=false`` it waits for
 ``/planner_node/change_state`` (Nav2's lifecycle manager).
 
 Stops: cmd_vel comes at ``control_rate_hz`` while a goal is active (zero while it is unsafe to
-move, as a heartbeat for twist_mux and the base's timeout); with no goal (never sent, reached,
-stopped) one zero, then silence. An exception in any callback or the planning thread is logged
+move, as a heartbeat for twist_mux and the base's timeout), and only while the followed plan
+was checked on a fit at most ``max_check_age_s`` old; ordinary stops brake at ``brake_decel``
+(``nav.braking``). With no goal (never sent, reached, stopped, given up: every terminal
+outcome) the robot brakes to rest, then one zero, then silence. ``~/stop``, an engaged
+``emergency_stop``, deactivation and shutdown command zero at once, before anything that can
+block; the emergency stop also plans nothing and freezes the stall clock until released,
+then drives on to the goal. An exception in any callback or the planning thread is logged
 with its traceback, commands zero at once and the node lives on (the next good cycle resumes).
+A parameter change that needs new programs stops the robot while they compile.
 
 Time: ROS time (sim time under ``use_sim_time``). The clock jumping back (a restarted
 simulator, a looped bag) or a cloud stamped beyond ``cloud_timeout_s`` ahead clears the map
@@ -59,12 +66,13 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, PointCloud2
-from std_msgs.msg import Empty
+from std_msgs.msg import Bool, Empty
 from std_srvs.srv import Trigger
 from uneven_planner.core.planner import Planner
 from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
@@ -159,7 +167,7 @@ class PlannerNode(LifecycleNode):
         self._odom_wall = -math.inf  # steady-clock time of the last valid odometry
         self._idle_zero_sent = False
         self._clock_problem: Optional[str] = None
-        self._world_goal: Optional[WorldGoal] = None
+        self._clock_offset = math.nan  # odometry stamp minus this node's clock, s
         self._cmd_rate = RateMeter(window=5.0)
         self._next_diag = 0.0
         self._last_plan_report: Optional[CycleReport] = None
@@ -261,7 +269,8 @@ class PlannerNode(LifecycleNode):
         """Create publishers, subscriptions, the stop service and the timers."""
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
         twist_type = TwistStamped if p['twist_stamped'] else Twist
-        self._cmd_pub = self.create_lifecycle_publisher(twist_type, 'cmd_vel', 10)
+        # Depth 1, as Nav2: after a network stall no queue of stale commands arrives.
+        self._cmd_pub = self.create_lifecycle_publisher(twist_type, 'cmd_vel', 1)
         self._plan_pub = self.create_lifecycle_publisher(PathMsg, 'plan', latched)
         self._marker_pub = self.create_lifecycle_publisher(MarkerArray, '~/markers', latched)
         self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
@@ -281,6 +290,10 @@ class PlannerNode(LifecycleNode):
                 PoseStamped, 'goal_pose', self._on_goal, 10)),
             (self.destroy_subscription, self.create_subscription(
                 Empty, '~/stop', self._on_stop_topic, 10)),
+            (self.destroy_subscription, self.create_subscription(
+                Bool, 'emergency_stop', self._on_emergency_stop, latched,
+                event_callbacks=SubscriptionEventCallbacks(
+                    incompatible_qos=self._on_estop_qos))),
             (self.destroy_service, self.create_service(
                 Trigger, '~/stop', self._on_stop_service)),
             (self.destroy_timer, self.create_timer(
@@ -293,6 +306,13 @@ class PlannerNode(LifecycleNode):
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Start planning: the subscriptions act and the publishers publish."""
+        if self._thread is not None:
+            self._thread.join(JOIN_S)
+            if self._thread.is_alive():
+                self.get_logger().error('activation refused: the previous planning thread '
+                                        'is still in a cycle')
+                return FAILURE
+            self._thread = None
         result = super().on_activate(state)
         if result != SUCCESS:
             return result
@@ -343,21 +363,28 @@ class PlannerNode(LifecycleNode):
         return SUCCESS
 
     def _halt_outputs(self, message: str) -> None:
-        """End planning: stop the thread, drop the goal, zero once, clear plan and markers."""
+        """End planning: zero first, drop the goal, stop the thread, clear plan and markers."""
         self._active = False
-        self._stop_thread()
+        self._publish_cmd(0.0, 0.0)
+        self._idle_zero_sent = True
         if self.rh is not None:
             self.rh.clear_goal(message)
-        self._world_goal = None
-        self._publish_cmd(0.0, 0.0)
+        self._stop_thread()
         self._clear_plan()
-        self._idle_zero_sent = True
 
     def _stop_thread(self) -> None:
-        """Ask the planning thread to end and wait for its cycle (at most JOIN_S)."""
+        """Ask the planning thread to end and wait for its cycle (at most JOIN_S).
+
+        A thread still running after that keeps its handle: activation waits for it, so
+        there is never a second planning thread.
+        """
         self._thread_stop.set()
         if self._thread is not None and self._thread is not threading.current_thread():
             self._thread.join(JOIN_S)
+            if self._thread.is_alive():
+                self.get_logger().error(f'the planning thread did not end within {JOIN_S:g} s '
+                                        '(a cycle still running); it ends after that cycle')
+                return
         self._thread = None
 
     def _destroy_interfaces(self) -> None:
@@ -403,8 +430,12 @@ class PlannerNode(LifecycleNode):
         changed = sorted(name for name in SPECS if settings.values[name] != old.values[name])
         planner = None
         if PLANNER_NAMES.intersection(changed):
-            self.get_logger().info('new optimiser weights: compiling them (the robot keeps '
-                                   'its current plan meanwhile)')
+            # The compile takes seconds of CPU on this thread: no cycle checks the plan
+            # meanwhile, so the robot brakes to rest first and says why.
+            self.rh.halt(Status('planning', 'compiling new optimiser weights: stopped until '
+                                'they are ready'))
+            self.get_logger().warning('new optimiser weights: the robot stops while they '
+                                      'compile')
             try:
                 planner = Planner(settings.planner, settings.vehicle)
                 warm_up(planner, settings.vehicle, settings.receding, settings.tracking)
@@ -516,6 +547,7 @@ class PlannerNode(LifecycleNode):
         elif problem is None and self._clock_problem is not None:
             self.get_logger().info('odometry and this node now agree on the clock')
         self._clock_problem = problem
+        self._clock_offset = state.stamp - self._now()
         source = self._attitude.source
         state = self._attitude.complete(state)  # z, roll, pitch of 2-D odometry: nav.attitude
         if self._attitude.source != source:
@@ -552,13 +584,13 @@ class PlannerNode(LifecycleNode):
                 f'dropped goal in unknown frame {frame!r} (use {self._p["odom_frame_id"]!r} '
                 f'or {self._p["base_frame_id"]!r}, or run with tf2)')
             return
+        fixed = None if self.frames.on_robot(frame) else WorldGoal(frame, x, y)
         try:
-            changed = self.rh.set_goal(xy, stamp_to_sec(msg.header.stamp))
+            changed = self.rh.set_goal(xy, stamp_to_sec(msg.header.stamp), tag=fixed)
         except ValueError as error:
             self._counts['goals_dropped'] += 1
             self.get_logger().warning(f'dropped goal: {error}')
             return
-        self._world_goal = None if self.frames.on_robot(frame) else WorldGoal(frame, x, y)
         self._idle_zero_sent = False
         if changed:
             self.get_logger().info(f'goal ({xy[0]:.2f}, {xy[1]:.2f}) in '
@@ -580,12 +612,33 @@ class PlannerNode(LifecycleNode):
             response.success, response.message = False, f'{type(error).__name__}: {error}'
         return response
 
+    def _on_estop_qos(self, event: Any) -> None:
+        """Say loudly that an emergency_stop publisher does not reach this node."""
+        self.get_logger().error('an emergency_stop publisher has an incompatible QoS (publish '
+                                'it reliable and transient_local, latched): its messages do '
+                                'not reach this node')
+
+    @_guarded('emergency stop callback')
+    def _on_emergency_stop(self, msg: Bool) -> None:
+        """Engage (true) or release (false) the emergency stop (std_msgs/Bool, latched)."""
+        if not self._active:
+            return
+        engaged = bool(msg.data)
+        if not self.rh.emergency_stop(engaged, self._now()):
+            return
+        if engaged:
+            self._publish_cmd(0.0, 0.0)
+            self.get_logger().warning('emergency stop engaged: stopped at once, planning '
+                                      'nothing and the stall clock frozen until released')
+        else:
+            self.get_logger().info('emergency stop released: planning to the goal again')
+        self._next_diag = 0.0
+
     def _stop_now(self, source: str) -> bool:
         """Cancel the goal, command zero, clear plan and markers; False when not active."""
         if not self._active:
             return False
         self.rh.clear_goal(f'stopped by {source}; send a goal to drive again')
-        self._world_goal = None
         self._publish_cmd(0.0, 0.0)
         self._idle_zero_sent = True
         self._clear_plan()
@@ -608,11 +661,13 @@ class PlannerNode(LifecycleNode):
             v, omega = 0.0, 0.0
             status = Status('stale_odom', f'no odometry received for {silent:.1f} s '
                                           f'(steady clock)')
-        if self.rh.goal is None or status.reason == 'reached':
+        # No goal, reached or given up: once braked to rest, one zero and then silence.
+        idle = self.rh.goal is None or status.reason == 'reached' or status.terminal
+        if idle and v == 0.0 and omega == 0.0:
             if not self._idle_zero_sent:
                 self._publish_cmd(0.0, 0.0)
                 self._idle_zero_sent = True
-                if status.reason == 'reached':
+                if self.rh.goal is not None:
                     self._clear_plan()
         else:
             self._publish_cmd(v, omega)
@@ -654,6 +709,7 @@ class PlannerNode(LifecycleNode):
             'warmup_s': diagnostics.fmt(self._warmup_s, 2),
             'goal': 'none' if goal is None else f'{goal[0]:.2f},{goal[1]:.2f}',
             'clock': self._clock_problem or 'ok',
+            'clock_offset_s': diagnostics.fmt(self._clock_offset, 3),
             'attitude_source': self._attitude_source(),
         }
         if self._last_plan_report is not None:
@@ -735,9 +791,11 @@ class PlannerNode(LifecycleNode):
                     self._clear_plan()
                     last_cycle = -math.inf
                 last_now = now
-                moved = self.frames.follow(self._world_goal, self.rh.goal)
-                if moved is not None:
-                    self.rh.set_goal(moved, now)  # re-plans from the reference, no stop
+                goal_id, fixed, goal = self.rh.goal_state()
+                moved = self.frames.follow(fixed, goal)
+                if moved is not None:  # re-plans from the reference, no stop; never
+                    # replaces a goal or a stop that came since goal_state()
+                    self.rh.set_goal(moved, now, tag=fixed, expect=goal_id)
                 start = cycle_due(last_cycle, now, self._p['replan_period_s'])
                 if start is not None:
                     last_cycle = start

@@ -43,6 +43,9 @@ NODE_PARAMETERS = (
               20.0, 200.0),
     ParamSpec('replan_period_s', 0.5, 'ROS-time seconds between planning cycles (each '
               're-plans from the newest fit)', 0.1, 60.0, dynamic=True),
+    ParamSpec('max_check_age_s', 0.0, 'a command is sent only while the followed plan passed '
+              'its checks on a fit at most this old, else the robot brakes to rest; 0: 2 x '
+              'replan_period_s', 0.0, 60.0, dynamic=True),
     ParamSpec('map_update_rate_hz', 10.0, 'how often the newest cloud is added to the map '
               '(older unprocessed ones are dropped)', 0.5, 100.0),
     ParamSpec('cloud_pose_max_gap_s', 0.1, 'largest time between a sensor-frame cloud and '
@@ -127,6 +130,8 @@ RECEDING_DESCRIPTIONS = {
     'recovery_distance': ('how far a recovery backs off, m', 0.05, 5.0, True),
     'max_tracking_error': ('farther from the reference, re-plan from odometry, m',
                            0.01, 100.0, True),
+    'brake_decel': ('ordinary stops brake at this rate, and plans are checked under it, '
+                    'm/s^2', 0.1, 10.0, True),
     'refit_distance': ('re-use the terrain fit within this distance when no cloud came, m',
                        0.0, 10.0, True),
     'accel_time_constant_s': ('low-pass time constant of the acceleration estimate, s',
@@ -214,12 +219,16 @@ def _field_default(field: Any) -> Any:
     return field.default_factory()
 
 
-def _dataclass_specs(prefix: str, cls: type, descriptions: dict) -> tuple[ParamSpec, ...]:
-    """Return ParamSpecs for the fields of a dataclass that ROS can hold, under ``prefix``."""
+def _dataclass_specs(prefix: str, cls: type, descriptions: dict,
+                     skip: Sequence[str] = ()) -> tuple[ParamSpec, ...]:
+    """Return ParamSpecs for the fields of a dataclass that ROS can hold, under ``prefix``.
+
+    Fields named in ``skip`` are node parameters of their own (another default).
+    """
     specs = []
     for field in fields(cls):
         default = _ros_value(_field_default(field))
-        if default is None:
+        if default is None or field.name in skip:
             continue  # a ROS parameter needs a type; None means "the class decides"
         described = descriptions.get(field.name)
         if isinstance(described, tuple):
@@ -233,7 +242,8 @@ def _dataclass_specs(prefix: str, cls: type, descriptions: dict) -> tuple[ParamS
 
 
 PLANNER_PARAMETERS = _dataclass_specs('', PlannerConfig, PLANNER_DESCRIPTIONS)
-RECEDING_PARAMETERS = _dataclass_specs('', RecedingHorizonConfig, RECEDING_DESCRIPTIONS)
+RECEDING_PARAMETERS = _dataclass_specs('', RecedingHorizonConfig, RECEDING_DESCRIPTIONS,
+                                       skip=('max_check_age_s',))
 VEHICLE_PARAMETERS = _dataclass_specs('vehicle.', Vehicle, VEHICLE_DESCRIPTIONS)
 PARAMETERS = (NODE_PARAMETERS + RECEDING_PARAMETERS + TRACKING_PARAMETERS
               + VEHICLE_PARAMETERS + PLANNER_PARAMETERS)
@@ -273,8 +283,9 @@ def build_settings(values: Mapping[str, Any]) -> Settings:
     try:
         lidar = Extrinsics(_triple(values['lidar_xyz'], 'lidar_xyz'),
                            _triple(values['lidar_rpy'], 'lidar_rpy'))
-        receding = RecedingHorizonConfig(**{
-            spec.name: values[spec.name] for spec in RECEDING_PARAMETERS})
+        receding = RecedingHorizonConfig(
+            max_check_age_s=values['max_check_age_s'] or 2.0 * values['replan_period_s'],
+            **{spec.name: values[spec.name] for spec in RECEDING_PARAMETERS})
         vehicle = Vehicle.from_mapping({spec.name.split('.', 1)[1]: values[spec.name]
                                         for spec in VEHICLE_PARAMETERS})
         planner = PlannerConfig.from_mapping({
