@@ -229,8 +229,12 @@ def test_a_map_goal_follows_the_transform(in_process):
         in_process.spin(0.5)  # the planning thread re-expresses the goal
         assert node.rh.goal == pytest.approx((3.5, 0.7))
         node.frames.buffer.offset = (2.52, 1.2)  # below GOAL_FOLLOW_M: no re-plan
-        assert node.frames.follow(node._world_goal, node.rh.goal) is None
+        assert node.frames.follow(node.rh.goal_state()[1], node.rh.goal) is None
         assert node.rh.goal == pytest.approx((3.5, 0.7))
+        node.frames.buffer.offset = (3.0, 1.5)  # the map moves again, but the goal is
+        node._stop_now('the test')  # cancelled: the planning thread must not re-arm it
+        in_process.spin(0.5)
+        assert node.rh.goal is None
     finally:
         node.frames.buffer = None
         node.rh.clear_goal()

@@ -432,6 +432,74 @@ def test_stop_topic_and_service_halt_clear_and_go_silent(harness):
         assert h.diags[-1]['status'] == 'no_goal'
 
 
+def _moving_cmd(msg):
+    return abs(msg.linear.x) > 1e-9 or abs(msg.angular.z) > 1e-9
+
+
+@pytest.mark.slow
+def test_a_stalled_planning_cycle_brakes_the_robot_to_rest(harness):
+    """No cycle for 10 s (replan_period_s 10): at rest within 1 s of max_check_age_s."""
+    h = harness
+    h.send_goal(h.far_goal())
+    assert h.spin(30.0, until=h.moving), h.diags[-1]
+    results = h.set_parameters(max_check_age_s=1.0, replan_period_s=10.0)
+    assert all(r.successful for r in results), results
+    stalled = time.monotonic()
+    assert h.spin(6.0, until=lambda: h.diags[-1]['status'] == 'stale_check'), h.diags[-1]
+    h.spin(1.5)
+    moving = [t for t, m in h.cmds if t > stalled and _moving_cmd(m)]
+    # The last check came at most one period (0.5 s) before the change.
+    assert moving and moving[-1] - stalled <= 0.5 + 1.0 + 1.0, moving[-1] - stalled
+    assert not _moving_cmd(h.cmds[-1][1])
+    speeds = [abs(m.linear.x) for t, m in h.cmds if t > stalled]
+    assert any(0.0 < v < max(speeds) for v in speeds[speeds.index(max(speeds)):]), \
+        'it brakes through intermediate speeds, not at once'
+    results = h.set_parameters(max_check_age_s=0.0, replan_period_s=0.5)
+    assert all(r.successful for r in results), results
+    assert h.spin(20.0, until=h.moving), (h.diags[-1], h.log.read_text()[-3000:])
+
+
+@pytest.mark.slow
+def test_the_emergency_stop_halts_at_once_and_releases(harness):
+    from rclpy.qos import DurabilityPolicy, QoSProfile
+    from std_msgs.msg import Bool
+    h = harness
+    estop = h.node.create_publisher(
+        Bool, 'emergency_stop', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+    h.send_goal(h.far_goal())
+    assert h.spin(30.0, until=h.moving), h.diags[-1]
+    estop.publish(Bool(data=True))
+    engaged = time.monotonic()
+    assert h.spin(3.0, until=lambda: h.diags[-1]['status'] == 'emergency_stop'), h.diags[-1]
+    moving = [t for t, m in h.cmds if t > engaged and _moving_cmd(m)]
+    assert not moving or moving[-1] - engaged < 0.3, 'hard stop: zero within a control tick'
+    plans, replans = len(h.plans), h.diags[-1]['replans']
+    h.spin(3.0)
+    assert not any(_moving_cmd(m) for t, m in h.cmds if t > engaged + 0.3)
+    assert len(h.plans) == plans and h.diags[-1]['replans'] == replans, 'plans nothing'
+    assert h.diags[-1]['goal'] != 'none', 'the goal is kept'
+    estop.publish(Bool(data=False))
+    assert h.spin(20.0, until=h.moving), h.diags[-1]
+    h.node.destroy_publisher(estop)
+
+
+@pytest.mark.slow
+def test_a_given_up_goal_brakes_then_goes_silent(harness):
+    h = harness
+    h.send_goal(h.far_goal())
+    assert h.spin(30.0, until=h.moving), h.diags[-1]
+    result, = h.set_parameters(min_tipover_deg=80.0)  # no ground is safe to stand on
+    assert result.successful, result.reason
+    assert h.spin(10.0, until=lambda: h.diags[-1]['status'] == 'goal_unsafe'), h.diags[-1]
+    h.spin(1.5)
+    quiet = time.monotonic()
+    h.spin(1.5)
+    assert _silent_after(h, quiet) == [], 'a terminal outcome is idle: one zero, then silence'
+    assert not _moving_cmd(h.cmds[-1][1])
+    result, = h.set_parameters(min_tipover_deg=10.0)
+    assert result.successful, result.reason
+
+
 @pytest.mark.slow
 def test_sigterm_stops_the_robot_and_exits_cleanly(harness):
     h = harness

@@ -132,6 +132,7 @@ class RecedingHorizonPlanner:
         self._goal_tag: Any = None  # what the goal was sent as (the node's fixed-frame goal)
         self._estop = False
         self._checked_at = -math.inf  # the cycle time of the fit the followed plan passed on
+        self._last_cycle = -math.inf  # when the last cycle past the input gate began
         self._reached = False
         self._goal_moved = False  # set by set_goal; a plan solved before it is dropped
         self._plan_for_old_goal = False  # the followed plan leads to a goal since replaced
@@ -192,7 +193,8 @@ class RecedingHorizonPlanner:
 
         A moved goal keeps the current plan: the next cycle re-plans from its reference, so
         a goal re-published while driving causes no stop. A reached goal sent again counts
-        as new (the robot returns to it if it has left the tolerance). ``tag`` is kept with
+        as new (the robot returns to it if it has left the tolerance), and so does a goal
+        that ended with a terminal outcome (the robot tries it again). ``tag`` is kept with
         the goal (``goal_state``); with ``expect`` the goal is set only while the goal id is
         still that one (a moved fixed-frame goal never replaces a newer goal or a stop).
         """
@@ -204,7 +206,7 @@ class RecedingHorizonPlanner:
                 return False
             self._goal_tag = tag
             if self._goal is not None and np.hypot(*(goal - self._goal)) < _SAME_GOAL \
-                    and not self._reached:
+                    and not self._reached and self._terminal is None:
                 return False
             self._goal = goal
             self._goal_id += 1
@@ -461,6 +463,11 @@ class RecedingHorizonPlanner:
             gate = self._gate(now)
             if gate is not None:
                 return gate, {'map_cells': len(self.map)}
+            if now - self._last_cycle > cfg.max_check_age_s:
+                # No cycle ran for a while (a stalled thread, a compile): time without
+                # planning is not time without progress, so the stall clock restarts.
+                self._progress.hold(now)
+            self._last_cycle = now
             odom = self._odom
             robot = np.array([odom.x, odom.y])
             self.map.prune(robot)
