@@ -25,7 +25,7 @@
     odom_2d: auto                   # 2-D odometry (z, roll, pitch 0): auto-detect | true | false
     imu_rpy: [0.0, 0.0, 0.0]        # IMU (topic imu) orientation in base_link, rad
     imu_timeout_s: 0.5              # older IMU samples unused
-    imu_gravity_time_constant_s: 0.5  # accelerometer low-pass of an IMU without orientation
+    imu_gravity_time_constant_s: 1.0  # raw IMU: the attitude filter follows the accelerometer, s
 
     # --- rolling height map (the planner's, same values as config/planner.yaml) -----------
     map_cell_size: 0.1              # m, map cells; the costmap uses the same cells

@@ -32,7 +32,7 @@
     odom_2d: auto                   # 2-D odometry (z, roll, pitch 0): auto-detect | true | false
     imu_rpy: [0.0, 0.0, 0.0]        # IMU (topic imu) orientation in base_link, rad
     imu_timeout_s: 0.5              # older IMU samples unused: roll/pitch from the terrain model
-    imu_gravity_time_constant_s: 0.5  # accelerometer low-pass of an IMU without orientation
+    imu_gravity_time_constant_s: 1.0  # raw IMU: the attitude filter follows the accelerometer, s
 
     # --- terrain patch and rolling map ---------------------------------------------------
     patch_radius: 7.0               # m, terrain fitted over this disc around the robot (paper)

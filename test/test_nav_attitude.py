@@ -86,6 +86,50 @@ def test_gravity_is_low_passed_against_vibration():
     assert max(abs(one[0] - truth[0]), abs(one[1] - truth[1])) > 0.0  # single ones are noisy
 
 
+def _accelerating_and_turning(estimator, mount=np.eye(3)):
+    """Return the worst roll/pitch error, deg, of a drive on level ground.
+
+    0.4 s at rest, 0.8 s accelerating at 1 m/s^2, then 2 s turning at 0.8 m/s and 1 rad/s,
+    with 2-D odometry and the IMU at 50 Hz.
+    """
+    worst, yaw, v = 0.0, 0.0, 0.0
+    for k in range(160):
+        t = k * 0.02
+        accel, omega = (0.0, 0.0) if t < 0.4 else (1.0, 0.0) if t < 1.2 else (0.0, 1.0)
+        v, yaw = v + accel * 0.02, yaw + omega * 0.02
+        force = np.array([accel, v * omega, GRAVITY])  # specific force, level base frame
+        estimator.on_imu(ImuSample(t, None, tuple(mount.T @ force),
+                                   tuple(mount.T @ np.array([0.0, 0.0, omega]))))
+        state = estimator.complete(_odom(yaw=yaw, vx=v * math.cos(yaw), vy=v * math.sin(yaw),
+                                         stamp=t))
+        worst = max(worst, abs(state.roll), abs(state.pitch))
+    return math.degrees(worst)
+
+
+def test_accelerating_and_turning_do_not_read_as_roll_and_pitch():
+    # Without the odometry's acceleration 1 m/s^2 reads as 5.8 deg of pitch and
+    # v * omega = 0.8 m/s^2 as 4.7 deg of roll; the filter removes it (a transient of the
+    # odometry's speed derivative at the steps remains).
+    mount = rotation_matrix(0.0, 0.0, 0.4)
+    assert _accelerating_and_turning(AttitudeEstimator(imu_rpy=(0.0, 0.0, 0.4)), mount) < 1.0
+
+
+def test_the_gyro_carries_the_attitude_between_accelerometer_updates():
+    # Driving onto a 10 deg ramp in 0.5 s: the gyro's pitch rate moves the estimate at once,
+    # where the accelerometer alone would lag by its time constant (2 s here).
+    estimator = AttitudeEstimator(gravity_time_constant_s=2.0)
+    rate = math.radians(10.0) / 0.5
+    pitch = 0.0
+    for k in range(40):
+        t = k * 0.02
+        pitch_rate = rate if 0.1 <= t < 0.6 else 0.0
+        pitch += pitch_rate * 0.02
+        estimator.on_imu(ImuSample(t, None, tuple(_at_rest(0.0, pitch, 0.0)),
+                                   (0.0, pitch_rate, 0.0)))
+    state = estimator.complete(_odom(yaw=0.0, stamp=0.78))
+    assert state.pitch == pytest.approx(math.radians(10.0), abs=math.radians(0.3))
+
+
 def test_three_d_odometry_is_left_alone():
     estimator = AttitudeEstimator()
     estimator.on_imu(ImuSample(10.0, tuple(rpy_to_quat(0.3, 0.3, 0.0)), (0.0, 0.0, GRAVITY)))

@@ -14,8 +14,7 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from test_receding_horizon import (assert_brakes, feed, KinematicPlanner, make_rh, Robot,
-                                   started, State)
+from test_receding_horizon import feed, KinematicPlanner, make_rh, Robot, started, State
 from uneven_planner.core.stability import static_tip_angle
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.braking import Brake, braking_margins

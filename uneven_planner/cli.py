@@ -316,9 +316,10 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('experiment', help="the paper's experiments: pose (Q1), stability (Q2), "
                                           'cem (Q3), closed-loop runs; pose-rough and '
                                           'plan-fidelity on the rough kinds; terrains '
-                                          '(pictures); JSON and PNGs')
+                                          '(pictures); imu-attitude (roll/pitch from a raw '
+                                          'IMU while driving); JSON and PNGs')
     p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop', 'terrains',
-                                    'pose-rough', 'plan-fidelity'))
+                                    'pose-rough', 'plan-fidelity', 'imu-attitude'))
     p.add_argument('--out', default='results/experiments', metavar='DIR')
     p.add_argument('--samples', type=int, default=50,
                    help='pose, pose-rough: settled poses per terrain')

@@ -48,6 +48,11 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: Optional[i
             payload, table = rough_ground.plan_fidelity(out_dir, pairs, seed)
         _save(out_dir, f'{name.replace("-", "_")}.json', payload)
         return table
+    if name == 'imu-attitude':
+        from uneven_planner.experiments.imu_attitude import run_imu_attitude
+        payload, table = run_imu_attitude(out_dir, seed)
+        _save(out_dir, 'imu_attitude.json', payload)
+        return table
     if name == 'terrains':
         from uneven_planner.experiments.terrain_figures import plot_rough_kinds
         return 'wrote ' + ', '.join(plot_rough_kinds(out_dir, seed))

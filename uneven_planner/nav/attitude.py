@@ -6,8 +6,12 @@ clouds in a sensor frame go into odom through the base pose, and the footprint i
 the map at it. :class:`AttitudeEstimator` completes such odometry before the planner sees it:
 
 - roll and pitch from a recent IMU sample (``sensor_msgs/Imu``): its orientation, or, when
-  the driver publishes none (``orientation_covariance[0] == -1``), the direction of gravity
-  in its low-passed accelerometer readings; the IMU's yaw is never used;
+  the driver publishes none (``orientation_covariance[0] == -1``), a complementary filter:
+  the direction of "up" in the body frame is carried forward by the gyro and pulled, with
+  time constant ``gravity_time_constant_s``, towards the accelerometer's specific force less
+  the acceleration the odometry shows (dv/dt along the body's x, v * yaw rate across it), so
+  braking and turning do not read as pitch and roll (1 m/s^2 would read as 5.8 deg); the
+  IMU's yaw is never used;
 - without a recent IMU sample, roll and pitch from the planner's own pose model: the vehicle
   resting on the last fitted terrain patch at the odometry's x, y, yaw;
 - z always from the pose model (odometry's z origin is arbitrary in 2-D mode anyway: the
@@ -38,12 +42,14 @@ import numpy as np
 
 from uneven_planner.core import pose as pose_model
 from uneven_planner.core.patch import footprint_reach
+from uneven_planner.core.stability import GRAVITY
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.odometry import OdomState
 from uneven_planner.nav.transforms import quat_to_matrix, rotation_matrix
 
 ODOM_2D_MODES = ('auto', 'true', 'false')
+_ACCEL_TIME_CONSTANT_S = 0.1  # low-pass of the odometry's speed derivative
 SOURCES = {  # where the last z, roll, pitch came from: what the node logs and reports
     'odometry': 'the odometry (3-D)',
     'imu': 'the IMU (roll, pitch) and the pose model on the fitted terrain (z)',
@@ -137,7 +143,7 @@ class AttitudeEstimator:
     def __init__(self, vehicle: Vehicle = Vehicle(), mode: str = 'auto',
                  model: str = pose_model.DEFAULT_MODEL,
                  imu_rpy: Sequence[float] = (0.0, 0.0, 0.0), imu_timeout_s: float = 0.5,
-                 gravity_time_constant_s: float = 0.5,
+                 gravity_time_constant_s: float = 1.0,
                  prepare: Callable[[FourierTerrain], pose_model.TerrainGrid]
                  = pose_model.terrain_grid) -> None:
         """Configure; ``imu_rpy`` is the IMU's orientation in base_link (R = Rz Ry Rx).
@@ -170,7 +176,9 @@ class AttitudeEstimator:
                                       float]] = None
         self._imu_stamp = -math.inf
         self._imu_rp: Optional[tuple[float, float]] = None
-        self._gravity: Optional[np.ndarray] = None  # low-passed specific force, IMU frame
+        self._up: Optional[np.ndarray] = None  # the filter's unit "up", base frame
+        self._speed = (-math.inf, 0.0)  # (stamp, body speed) of the last odometry
+        self._body_accel = 0.0  # low-passed d(body speed)/dt, m/s^2
         self._held = (0.0, 0.0, 0.0)  # last terrain z, roll, pitch
         self.source = 'odometry'
 
@@ -179,18 +187,29 @@ class AttitudeEstimator:
         stamp = float(sample.stamp)
         if sample.orientation is not None:
             self._imu_rp = roll_pitch_from_quaternion(sample.orientation, self._mount)
-            self._gravity = None
+            self._up = None
         else:
-            f = np.asarray(sample.linear_acceleration, dtype=float)
-            roll_pitch_from_gravity(f, self._mount)  # reject a reading without gravity
-            dt = stamp - self._imu_stamp
-            if self._gravity is None or not 0.0 < dt < self.imu_timeout_s:
-                self._gravity = f  # first sample, a gap or a clock jump: restart the filter
-            else:
-                gain = 1.0 - math.exp(-dt / self.gravity_time_constant_s)
-                self._gravity = self._gravity + gain * (f - self._gravity)
-            self._imu_rp = roll_pitch_from_gravity(self._gravity, self._mount)
+            self._imu_rp = self._filter(sample, stamp - self._imu_stamp)
         self._imu_stamp = stamp
+
+    def _filter(self, sample: ImuSample, dt: float) -> tuple[float, float]:
+        """Advance the complementary filter by one raw IMU sample; return (roll, pitch)."""
+        force = self._mount @ np.asarray(sample.linear_acceleration, dtype=float)
+        rate = self._mount @ np.asarray(sample.angular_velocity, dtype=float)
+        roll_pitch_from_gravity(force)  # reject a reading without gravity
+        # Gravity: the specific force less the acceleration the odometry shows (planar
+        # motion, base frame), in units of g; "up" is low-passed in those units.
+        measured = (force - np.array([self._body_accel, self._speed[1] * rate[2], 0.0])) \
+            / GRAVITY
+        if np.linalg.norm(measured) < 0.1:
+            measured = force / GRAVITY  # the odometry's acceleration is implausible
+        if self._up is None or not 0.0 < dt < self.imu_timeout_s:
+            self._up = measured  # first sample, a gap or a clock jump: restart
+        else:
+            up = self._up - np.cross(rate, self._up) * dt  # a fixed world vector, body frame
+            gain = 1.0 - math.exp(-dt / self.gravity_time_constant_s)
+            self._up = up + gain * (measured - up)
+        return _roll_pitch(self._up)
 
     def set_terrain(self, terrain: Optional[FourierTerrain]) -> None:
         """Use this fitted patch for the pose model from now on (None: keep the last)."""
@@ -205,6 +224,7 @@ class AttitudeEstimator:
 
     def complete(self, state: OdomState) -> OdomState:
         """Return ``state`` with z, roll, pitch (and the planar velocity) filled if it is 2-D."""
+        self._note_speed(state)
         if not self.planar(state):
             self.source = 'odometry'
             return state
@@ -214,6 +234,20 @@ class AttitudeEstimator:
         self.source = source
         vx, vy = tilted_velocity(state, roll, pitch)
         return replace(state, z=z, roll=roll, pitch=pitch, vx=vx, vy=vy)
+
+    def _note_speed(self, state: OdomState) -> None:
+        """Track the body speed of odometry and its low-passed rate of change."""
+        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        speed = c * state.vx + s * state.vy
+        last, previous = self._speed
+        dt = state.stamp - last
+        if 0.0 < dt < self.imu_timeout_s:
+            gain = 1.0 - math.exp(-dt / _ACCEL_TIME_CONSTANT_S)
+            self._body_accel += gain * ((speed - previous) / dt - self._body_accel)
+        elif dt != 0.0:
+            self._body_accel = 0.0  # the first sample, a gap or a clock jump
+        if dt != 0.0:
+            self._speed = (float(state.stamp), speed)
 
     def _terrain_pose(self, state: OdomState) -> tuple[float, float, float, str]:
         """Return (z, roll, pitch, source) of the vehicle resting on the patch at the state."""

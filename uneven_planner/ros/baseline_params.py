@@ -35,7 +35,8 @@ _NODE = (
               choices=ODOM_2D_MODES),
     ParamSpec('imu_rpy', [0.0, 0.0, 0.0], 'IMU (topic imu) orientation in base_link, rad'),
     ParamSpec('imu_timeout_s', 0.5, 'older IMU samples are unused, s', 0.01, 10.0),
-    ParamSpec('imu_gravity_time_constant_s', 0.5, 'accelerometer low-pass without orientation, s',
+    ParamSpec('imu_gravity_time_constant_s', 1.0, 'an IMU without orientation: how fast its '
+              'attitude filter follows the accelerometer (the gyro carries it between), s',
               0.01, 10.0),
 )
 _NAVIGATOR = {

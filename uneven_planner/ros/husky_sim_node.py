@@ -61,10 +61,11 @@ from uneven_planner.ros.conversions import twist_to_vw, xyz_to_cloud
 from uneven_planner.ros.executor import make_executor
 from uneven_planner.ros.params import ParamSpec
 from uneven_planner.sim.drive import SkidSteerDriver
+from uneven_planner.sim.imu import ImuModel
 from uneven_planner.sim.lidar import DEFAULT_MOUNT, Lidar
 from uneven_planner.sim.odometry_drift import OdometryDrift
 from uneven_planner.sim.terrains import default_terrain_path
-from uneven_planner.sim.world import GRAVITY, HuskyWorld
+from uneven_planner.sim.world import HuskyWorld
 
 NODE_NAME = 'husky_sim_node'
 MAX_CHUNK_S = 0.05  # most sim seconds one timer tick advances
@@ -220,7 +221,7 @@ class HuskySimNode(Node):
         self._next_scan = self.world.time
         self._imu_period = 1.0 / p['imu_rate_hz']
         self._next_imu = self.world.time
-        self._imu_velocity: Optional[tuple[float, np.ndarray]] = None  # (time, world v)
+        self._imu = ImuModel()
         self._last_clock = -1.0
         self._tipped = False
         self._chassis_contact = False
@@ -355,20 +356,11 @@ class HuskySimNode(Node):
         self._check_tip(roll, pitch)
 
     def _publish_imu(self) -> None:
-        """Publish the IMU at base_link: body rates, specific force R^T (a - g), attitude."""
-        now = self.world.time
-        x, y, z, roll, pitch, yaw = self.world.base_link_pose()
-        linear, angular = self.world.base_velocity()
-        previous = self._imu_velocity
-        accel = np.zeros(3)
-        if previous is not None and now > previous[0]:
-            accel = (linear - previous[1]) / (now - previous[0])  # mean over the IMU period
-        self._imu_velocity = (now, linear)
-        rotation_t = rotation_matrix(roll, pitch, yaw).T
-        specific = rotation_t @ (accel + np.array([0.0, 0.0, GRAVITY]))
-        rpy = (roll, pitch, yaw) if self._p['imu_orientation'] else None
-        self._imu_pub.publish(make_imu(sec_to_stamp(now), self._p['imu_frame_id'], rpy,
-                                       rotation_t @ angular, specific))
+        """Publish the IMU at base_link (``sim.imu``): body rates, specific force, attitude."""
+        rpy, rates, specific = self._imu.read(self.world)
+        rpy = rpy if self._p['imu_orientation'] else None
+        self._imu_pub.publish(make_imu(sec_to_stamp(self.world.time), self._p['imu_frame_id'],
+                                       rpy, rates, specific))
 
     def _publish_scan(self) -> None:
         self._publish_clock()

@@ -65,8 +65,9 @@ NODE_PARAMETERS = (
     ParamSpec('imu_rpy', [0.0, 0.0, 0.0], 'IMU orientation in base_link [roll, pitch, yaw], rad'),
     ParamSpec('imu_timeout_s', 0.5, 'an IMU sample farther than this from the odometry stamp '
               'is not used (the pose model is), s', 0.01, 10.0),
-    ParamSpec('imu_gravity_time_constant_s', 0.5, 'low-pass of the accelerometer of an IMU '
-              'without orientation, s', 0.01, 10.0),
+    ParamSpec('imu_gravity_time_constant_s', 1.0, 'an IMU without orientation: how fast its '
+              'attitude filter follows the accelerometer (the gyro carries it between), s',
+              0.01, 10.0),
 )
 
 # name: (description, low, high, dynamic); a bare string is a description (read-only).
