@@ -1,10 +1,18 @@
-"""Where a frame is in odom, for planner_node's clouds and goals: tf2, else odometry.
+"""Where a frame is in odom, for planner_node's clouds and goals: odometry and the mounts.
 
-tf2 first where it is importable (a full ROS 2 install; the PyPI wheels have none); else the
-base frame from the odometry nearest in time and the LiDAR frame through the configured
-extrinsics. A goal in a frame on the robot (base, LiDAR) is taken relative to the robot when
-it arrives; a goal in any other frame (``map``) is a :class:`WorldGoal`, re-expressed in odom
-every planning cycle so it follows the map -> odom correction of a localisation.
+A frame on the robot (the base, the LiDAR, any sensor frame tf2 knows below the base) is
+placed by its static mount in the base frame composed with the odometry nearest in time,
+the odometry the node completed with z, roll and pitch (``nav.attitude``). tf2's dynamic
+odom -> base_link is never used for that: under a stock base's 2-D EKF it has no z, roll or
+pitch, so the map would tilt on every slope while the footprint used the IMU attitude. The
+mount comes from tf2 where it is importable (a full ROS 2 install; the PyPI wheels have
+none), looked up once and logged; without tf2, or until the lookup succeeds, the LiDAR's
+mount is the ``lidar_xyz`` / ``lidar_rpy`` parameters (said once, as a warning where tf2
+exists but does not know the mount: check the ``/tf`` and ``/tf_static`` remaps of a
+namespaced robot). A goal in a frame on the robot is taken relative to the robot when it
+arrives; a goal in any other frame (``map``) is a :class:`WorldGoal`, looked up in tf2
+(odom <- frame) every planning cycle so it follows the map -> odom correction of a
+localisation.
 """
 
 from __future__ import annotations
@@ -44,6 +52,9 @@ class Frames:
         self.odom, self.base, self.lidar = odom, base, lidar
         self._mount = lidar_mount
         self._pose_at = pose_at
+        self._log = node.get_logger() if node is not None else None
+        self._mounts: dict[str, Extrinsics] = {base: Extrinsics()}  # from tf2, looked up once
+        self._said: set[str] = set()
         self.buffer = None
         if tf2_ros is not None:
             self.buffer = tf2_ros.Buffer()
@@ -53,31 +64,70 @@ class Frames:
         """Tell whether ``frame`` is odom or moves with the robot (base, LiDAR)."""
         return frame in (self.odom, self.base, self.lidar)
 
+    def _lookup(self, target: str, source: str, stamp: Optional[float]
+                ) -> Optional[Extrinsics]:
+        """Return tf2's pose of ``source`` in ``target`` at ``stamp`` (None: latest), or None."""
+        if self.buffer is None:
+            return None
+        try:
+            when = Time() if stamp is None else Time(nanoseconds=int(stamp * 1e9))
+            t = self.buffer.lookup_transform(target, source, when).transform
+        except Exception:  # noqa: B902 - tf2's lookup errors share no base class here
+            return None
+        q = t.rotation
+        return Extrinsics((t.translation.x, t.translation.y, t.translation.z),
+                          quat_to_rpy((q.x, q.y, q.z, q.w)))
+
+    def _say(self, key: str, message: str, warn: bool) -> None:
+        """Log ``message`` once per ``key``."""
+        if self._log is None or key in self._said:
+            return
+        self._said.add(key)
+        (self._log.warning if warn else self._log.info)(message)
+
+    def mount(self, frame: str) -> Optional[Extrinsics]:
+        """Return the static pose of a frame on the robot in the base frame, or None."""
+        if frame in self._mounts:
+            return self._mounts[frame]
+        found = self._lookup(self.base, frame, None)
+        if found is not None:
+            self._mounts[frame] = found
+            self._say(frame, f'mount of {frame} in {self.base} from tf2: xyz '
+                      f'{[round(v, 4) for v in found.xyz]}, rpy '
+                      f'{[round(v, 4) for v in found.rpy]}', warn=False)
+            return found
+        if frame != self.lidar:
+            return None
+        if self.buffer is not None:
+            self._say(frame, f'tf2 has no {self.base} -> {frame} transform (yet): using the '
+                      'lidar_xyz / lidar_rpy parameters (a namespaced robot needs /tf and '
+                      '/tf_static remapped to its own)', warn=True)
+        else:
+            self._say(frame, f'no tf2 here: the mount of {frame} is the lidar_xyz / '
+                      'lidar_rpy parameters', warn=False)
+        return self._mount
+
     def in_odom(self, frame: str, stamp: Optional[float], max_gap: float
                 ) -> Optional[Extrinsics]:
-        """Return the pose of ``frame`` in odom at ``stamp`` (None: the latest), or None."""
-        if self.buffer is not None:
-            try:
-                when = Time() if stamp is None else Time(nanoseconds=int(stamp * 1e9))
-                t = self.buffer.lookup_transform(self.odom, frame, when).transform
-                q = t.rotation
-                return Extrinsics((t.translation.x, t.translation.y, t.translation.z),
-                                  quat_to_rpy((q.x, q.y, q.z, q.w)))
-            except Exception:  # noqa: B902 - tf2's lookup errors share no base class here
-                pass
-        if frame == self.base:
-            mount = Extrinsics()
-        elif frame == self.lidar:
-            mount = self._mount
-        else:
-            return None
+        """Return the pose of a frame on the robot in odom at ``stamp`` (None: latest), or None.
+
+        The frame's static mount composed with the attitude-completed odometry nearest to
+        ``stamp`` (within ``max_gap``); a frame not on the robot (no mount) from tf2.
+        """
+        mount = self.mount(frame)
+        if mount is None:
+            return self._lookup(self.odom, frame, stamp)
         base = self._pose_at(stamp, max_gap)
         if base is None:
             return None
         return mount.then(base_extrinsics(base))
 
     def point_in_odom(self, frame: str, x: float, y: float) -> Optional[tuple[float, float]]:
-        """Return a planar point of ``frame`` in odom with the latest transform, or None."""
+        """Return a planar point of ``frame`` in odom now, or None.
+
+        A frame on the robot goes through its mount and the latest odometry; any other frame
+        (``map``) through tf2's latest odom <- frame.
+        """
         if frame == self.odom:
             return x, y
         pose = self.in_odom(frame, None, math.inf)
