@@ -317,15 +317,17 @@ def build_parser() -> argparse.ArgumentParser:
                                           'cem (Q3), closed-loop runs; pose-rough and '
                                           'plan-fidelity on the rough kinds; terrains '
                                           '(pictures); imu-attitude (roll/pitch from a raw '
-                                          'IMU while driving); JSON and PNGs')
+                                          'IMU while driving); drops (pits, trenches, '
+                                          'drop-offs driven at); JSON and PNGs')
     p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop', 'terrains',
-                                    'pose-rough', 'plan-fidelity', 'imu-attitude'))
+                                    'pose-rough', 'plan-fidelity', 'imu-attitude',
+                                    'drops'))
     p.add_argument('--out', default='results/experiments', metavar='DIR')
     p.add_argument('--samples', type=int, default=50,
                    help='pose, pose-rough: settled poses per terrain')
     p.add_argument('--pairs', type=int, default=None,
                    help='stability/cem/plan-fidelity: pairs per terrain (4); closed-loop: '
-                        'courses of 10-28 m (24)')
+                        'courses of 10-28 m (24); drops: hazards (21)')
     p.add_argument('--seed', type=int, default=0)
     p.add_argument('--variants', default=','.join(VARIANTS),
                    help='closed-loop: comma list of %s (default all)' % ', '.join(VARIANTS))

@@ -31,7 +31,7 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: Optional[i
     closed-loop's options (variants, sensing, jobs, timeout_s, domain_base, command).
     """
     if pairs is None:
-        pairs = 24 if name == 'closed-loop' else 4
+        pairs = {'closed-loop': 24, 'drops': 21}.get(name, 4)
     if samples < 1 or pairs < 1:
         raise UserError('--samples and --pairs must be at least 1')
     try:
@@ -47,6 +47,11 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: Optional[i
         else:
             payload, table = rough_ground.plan_fidelity(out_dir, pairs, seed)
         _save(out_dir, f'{name.replace("-", "_")}.json', payload)
+        return table
+    if name == 'drops':
+        from uneven_planner.experiments.drops import run_drops
+        payload, table = run_drops(out_dir, pairs, seed)
+        _save(out_dir, 'drops.json', payload)
         return table
     if name == 'imu-attitude':
         from uneven_planner.experiments.imu_attitude import run_imu_attitude
