@@ -69,6 +69,7 @@
                                     # hidden (the rings have crossed it)
     hidden_drop_m: 0.2              # m, hidden cells are a drop where observed ground within
     hidden_drop_radius: 1.5         # this many m lies hidden_drop_m below the terrain model
+    hidden_drop_clearance: 0.4      # m, footprints keep this much beyond their reach from a drop
 
     # --- re-planning ---------------------------------------------------------------------
     replan_lead_s: 0.3              # s, least lead: a new plan takes over this long after its

@@ -59,6 +59,9 @@ class RecedingHorizonConfig:
         hidden_drop_m: hidden cells are a drop where observed points within
             ``hidden_drop_radius`` lie this far below the terrain model.
         hidden_drop_radius: how far from hidden cells that evidence counts.
+        hidden_drop_clearance: every footprint keeps this much more than its reach from a
+            hidden drop's cells (the wall's upper part is often hit, so the hidden cells
+            begin inside the rim).
         nominal_speed: the speed a plan's horizon is sized for, m/s (0: the planner's fixed
             horizon, the paper's 19.8 s).
         nominal_accel: the ramps of that sizing, m/s^2.
@@ -112,6 +115,7 @@ class RecedingHorizonConfig:
     view_sweep: float = 1.0
     hidden_drop_m: float = 0.2
     hidden_drop_radius: float = 1.5
+    hidden_drop_clearance: float = 0.4
     nominal_speed: float = 0.8
     nominal_accel: float = 0.4
     min_horizon_s: float = 2.0
@@ -145,7 +149,7 @@ class RecedingHorizonConfig:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)!r}')
         for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel',
-                     'nominal_speed', 'view_min_range'):
+                     'nominal_speed', 'view_min_range', 'hidden_drop_clearance'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {value!r}')

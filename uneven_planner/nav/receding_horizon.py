@@ -535,7 +535,8 @@ class RecedingHorizonPlanner:
         if snap['hidden'] is not None:
             drops = snap['hidden'].drops(sample, residual, cfg.hidden_drop_m,
                                          cfg.hidden_drop_radius,
-                                         self._footprint + snap['slack'])
+                                         self._footprint + cfg.hidden_drop_clearance
+                                         + snap['slack'])
             with self._lock:
                 self.view.latch(drops)
         return terrain, fit_time, drops
