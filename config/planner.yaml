@@ -78,6 +78,7 @@
     nominal_accel: 0.4              # m/s^2, ramps of that sizing
     min_horizon_s: 2.0              # s, shortest plan horizon
     max_tracking_error: 0.25        # m, farther from the reference: plan from odometry
+    observed_horizon_s: 2.0         # s of a plan over which no wheel is on hidden ground
     brake_decel: 1.0                # m/s^2, ordinary stops brake at this rate (plans checked under it)
     refit_distance: 0.5             # m, re-use the fit this close when no cloud came
     accel_time_constant_s: 0.3      # s, low-pass of the odometry acceleration estimate

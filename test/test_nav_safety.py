@@ -348,3 +348,18 @@ def test_a_hidden_drop_stays_latched_until_its_ground_is_hit():
     filled = np.array([[x, y, 0.0] for x in xs for y in np.arange(-1.55, 1.6, 0.1)])
     seen = np.vstack([flat, filled])
     assert drops(seen, seen[:, 2]).cells == 0
+
+
+def test_no_wheel_goes_onto_hidden_ground_within_the_observed_horizon():
+    # A drop whose depth the fit hides (no evidence: hidden_drop_m 5 m): the ground past the
+    # rim was in the LiDAR's view and never hit. Far from it the plan may lead there later;
+    # within observed_horizon_s of driving, no wheel may stand within the clearance of it.
+    cloud = _pit_cloud()
+    rh = make_rh(max_misfit_m=5.0, hidden_drop_m=5.0)
+    rh.set_goal((3.0, 0.0), 0.0)
+    now, report = _approach_pit(rh, cloud)
+    assert report.hidden_drop_cells == 0 and report.planned  # at x = -3.1: still clear
+    rh.on_odom(State(-2.8, 0.0), now + 0.5)  # the rim 1.2 m ahead: 0.8 m in 2 s from rest
+    rh.on_cloud(cloud, now + 0.5)
+    report = rh.cycle(now + 0.5)
+    assert not report.planned and 'never hit' in report.status.message, report.status

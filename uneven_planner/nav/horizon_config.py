@@ -60,8 +60,9 @@ class RecedingHorizonConfig:
             ``hidden_drop_radius`` lie this far below the terrain model.
         hidden_drop_radius: how far from hidden cells that evidence counts.
         hidden_drop_clearance: every footprint keeps this much more than its reach from a
-            hidden drop's cells (the wall's upper part is often hit, so the hidden cells
-            begin inside the rim).
+            hidden drop's cells, and every wheel this much from hidden cells over the
+            observed horizon (the wall's upper part is often hit, so the hidden cells begin
+            past the rim).
         nominal_speed: the speed a plan's horizon is sized for, m/s (0: the planner's fixed
             horizon, the paper's 19.8 s).
         nominal_accel: the ramps of that sizing, m/s^2.
@@ -70,6 +71,10 @@ class RecedingHorizonConfig:
             recent replans took longer), so the old plan is followed while the solver runs.
         max_tracking_error: beyond this distance from the reference, plan from odometry
             (the plan then starts where the robot is, so what was checked is what it drives).
+        observed_horizon_s: no wheel stands on hidden ground (in the LiDAR's view, never
+            hit) over this much of a plan from now, nor, for a back-off, on unobserved
+            ground over all of it: what the robot may reach before the next check, braking
+            included, is never ground it could not see.
         max_check_age_s: a command is sent only while the followed plan passed its checks
             on a terrain fit at most this old (the node: 2 x ``replan_period_s``); past it
             the robot brakes to rest with 'stale_check' (a stalled or late planning cycle).
@@ -122,6 +127,7 @@ class RecedingHorizonConfig:
     replan_lead_s: float = 0.3
     max_tracking_error: float = 0.25
     max_check_age_s: float = 1.0
+    observed_horizon_s: float = 2.0
     brake_decel: float = 1.0
     refit_distance: float = 0.5
     accel_time_constant_s: float = 0.3
@@ -137,7 +143,7 @@ class RecedingHorizonConfig:
                      'goal_check_radius', 'min_progress', 'odom_timeout_s',
                      'cloud_timeout_s', 'goal_tolerance', 'safety_horizon_s',
                      'max_tracking_error', 'accel_time_constant_s', 'max_residual_m',
-                     'max_check_age_s', 'brake_decel',
+                     'max_check_age_s', 'brake_decel', 'observed_horizon_s',
                      'region_half_width', 'nominal_accel', 'min_horizon_s', 'stuck_time_s',
                      'stuck_progress_m', 'recovery_distance', 'max_misfit_m',
                      'max_attitude_deg', 'view_cell', 'view_max_range', 'view_sweep',

@@ -94,11 +94,17 @@ class HiddenCells:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
         return grid_index(xy, self.cell, self.origin, self.mask.shape[0])
 
-    def at(self, xy: np.ndarray) -> np.ndarray:
-        """Tell, for each of the (M, 2+) odom points, whether it lies on a hidden cell."""
+    def at(self, xy: np.ndarray, within: float = 0.0) -> np.ndarray:
+        """Tell, for each of the (M, 2+) odom points, whether it is near a hidden cell.
+
+        Near: within ``within`` m of one (0: on one).
+        """
         out = np.zeros(len(xy), dtype=bool)
+        if not self.mask.any():
+            return out
+        mask = self.mask if within <= 0.0 else _within(self.mask, within / self.cell)
         ij, inside = self.index(xy)
-        out[inside] = self.mask[ij[inside, 0], ij[inside, 1]]
+        out[inside] = mask[ij[inside, 0], ij[inside, 1]]
         return out
 
     def drops(self, points: np.ndarray, residual: np.ndarray, drop_m: float,

@@ -86,6 +86,7 @@ _LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
 _MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
 _MISFIT_POINTS = 4000  # map points the misfit is measured on: ~6 per coarse cell
 _TURN_STEP = math.radians(10.0)  # yaw step of the sweep that checks a turn in place
+_BACK_OFF = 'along the back-off'
 
 
 def _spread(points: np.ndarray, count: int) -> np.ndarray:
@@ -542,13 +543,14 @@ class RecedingHorizonPlanner:
         return terrain, fit_time, drops
 
     def _check_plan(self, result: Any, mask: np.ndarray, snap: dict,
-                    drops: Optional[HiddenDrops], what: str
+                    drops: Optional[HiddenDrops], what: str, seen: np.ndarray
                     ) -> tuple[Optional[Status], Optional[float], Optional[float]]:
         """Every gate a motion passes: (why it is refused or None, its margin, its residual).
 
         Margins, residual and attitude over ``mask`` (``nav.gates.check_result``), the margin
         under braking, the misfit around its path (footprint dilated by the tracking error),
-        and no hidden drop along all of it.
+        no hidden drop along all of it, and no wheel on hidden ground over ``seen`` (for a
+        back-off also none on unobserved ground).
         """
         cfg = self.config
         status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
@@ -562,6 +564,9 @@ class RecedingHorizonPlanner:
                                   cfg.max_misfit_m, what)
         if status is None:
             status = self._hidden_drop(drops, pos, what)
+        if status is None:
+            status = self._unseen(snap, pos[seen], np.asarray(result.yaw)[seen], what,
+                                  backing=what == _BACK_OFF)
         return status, margin, residual
 
     def _turn_in_place(self, terrain: FourierTerrain, start: Sequence[float], yaw: float,
@@ -603,13 +608,16 @@ class RecedingHorizonPlanner:
         base['kept_min_tipover_deg'] = margin
         what = 'ahead of the followed plan on the newest terrain'
         rest = reference.ahead(now, math.inf)
+        soon = reference.ahead(now, cfg.observed_horizon_s)
         return (check_margins(margin, residual, cfg.min_tipover_deg, cfg.max_residual_m, what)
                 or check_attitude(evaluation.pose, ahead, cfg.max_attitude_deg, what)
                 or self._braking(evaluation.pose, reference.pos, reference.yaw,
                                  reference.vel, reference.acc, ahead, what)
                 or check_misfit(self._misfit(snap['coverage'], reference.pos[ahead],
                                              snap['slack']), cfg.max_misfit_m, what)
-                or self._hidden_drop(drops, reference.pos[rest], what))
+                or self._hidden_drop(drops, reference.pos[rest], what)
+                or self._unseen(snap, reference.pos[soon], reference.yaw[soon], what,
+                                backing=reference.backing))
 
     def _blocked(self, hidden: Optional[HiddenCells], drops: Optional[HiddenDrops]
                  ) -> Optional[Blocked]:
@@ -722,7 +730,8 @@ class RecedingHorizonPlanner:
         mask = np.ones(times.shape, dtype=bool) if local.final else \
             times <= cfg.safety_horizon_s
         status, margin, residual = self._check_plan(result, mask, snap, drops,
-                                                    'along the new plan')
+                                                    'along the new plan',
+                                                    times <= cfg.observed_horizon_s)
         base.update(min_tipover_deg=margin, max_residual_m=residual)
         if status is None and start_yaw is None and np.hypot(*start_vel) < _MOVING:
             status = self._turn_in_place(terrain, start_pos, odom.yaw, result)
@@ -786,14 +795,12 @@ class RecedingHorizonPlanner:
                 RuntimeError) as error:
             return self._report(CycleReport(now, Status(
                 'recovering', f'back-off not planned ({error}); re-planning'), **base))
-        check = self._check_plan(result, np.ones(len(result.times), dtype=bool), snap, drops,
-                                 'along the back-off')[0]
-        if check is None:
-            check = self._unobserved(snap['coverage'], result, 'along the back-off')
+        whole = np.ones(len(result.times), dtype=bool)
+        check = self._check_plan(result, whole, snap, drops, _BACK_OFF, whole)[0]
         if check is not None:
             return self._report(CycleReport(now, Status(
                 'recovering', f'back-off refused ({check.message}); re-planning'), **base))
-        plan = Reference.from_result(result, now, final=False)
+        plan = Reference.from_result(result, now, final=False, backing=True)
         status = Status('recovering', f'no progress for {cfg.stuck_time_s:g} s: backing off '
                         f'{cfg.recovery_distance:g} m')
         with self._lock:
@@ -806,15 +813,28 @@ class RecedingHorizonPlanner:
             self._progress.hold(plan.end_time)
         return self._report(CycleReport(now, status, **base))
 
-    def _unobserved(self, coverage: CoverageGrid, result: Any, what: str) -> Optional[Status]:
-        """Return 'unsafe' where a wheel of the plan would stand on unobserved ground."""
-        wheels = self._wheel_points(np.asarray(result.pos), np.asarray(result.yaw))
-        seen = coverage.observed_at(wheels)
-        if seen.all():
+    def _unseen(self, snap: dict, pos: np.ndarray, yaw: np.ndarray, what: str,
+                backing: bool = False) -> Optional[Status]:
+        """Return 'unsafe' where a wheel at the poses would stand on ground not seen.
+
+        Hidden ground (in the LiDAR's view, never hit: beyond an edge or a crest, whatever
+        lies there), or within ``hidden_drop_clearance`` of it, for every motion; unobserved
+        ground (no map point in its coverage cell)
+        for a back-off, which drives into the blind disc. Ground never in view ahead (the
+        blind disc at the start) gets the benefit of the doubt.
+        """
+        wheels = self._wheel_points(pos, yaw)
+        bad = np.zeros(len(wheels), dtype=bool)
+        if snap['hidden'] is not None:
+            bad |= snap['hidden'].at(wheels, self.config.hidden_drop_clearance)
+        kind = 'ground the LiDAR had in view but never hit'
+        if backing and not bad.any():
+            bad = ~snap['coverage'].observed_at(wheels)
+            kind = 'unobserved ground'
+        if not bad.any():
             return None
-        x, y = wheels[int(np.argmin(seen))]
-        return Status('unsafe', f'a wheel would stand on unobserved ground at ({x:.2f}, '
-                      f'{y:.2f}) {what}')
+        x, y = wheels[int(np.argmax(bad))]
+        return Status('unsafe', f'a wheel would stand on {kind} at ({x:.2f}, {y:.2f}) {what}')
 
     def _recheck_recovery(self, now: float, snap: dict, base: dict) -> CycleReport:
         """Re-check a running back-off on the newest fit: keep it, or stop the robot."""
@@ -826,8 +846,6 @@ class RecedingHorizonPlanner:
         base.update(fit_time_s=fit_time, terrain=terrain)
         reference = snap['reference']
         kept = self._recheck(now, reference, terrain, snap, drops, base)
-        if kept is None and reference is not None:
-            kept = self._unobserved(snap['coverage'], reference.result, 'along the back-off')
         if kept is not None:
             return self._fail(now, snap['token'], kept, base)
         with self._lock:

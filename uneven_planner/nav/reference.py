@@ -21,6 +21,7 @@ class Reference:
         start_time: when sample 0 applies.
         final: whether the plan ends at the goal itself.
         result: the planner's PlanResult (re-checked against new terrain fits).
+        backing: whether it is a recovery's back-off (into the LiDAR's blind disc).
     """
 
     t: np.ndarray
@@ -31,16 +32,19 @@ class Reference:
     start_time: float
     final: bool = False
     result: Any = None
+    backing: bool = False
 
     @classmethod
-    def from_result(cls, result: Any, start_time: float, final: bool) -> 'Reference':
+    def from_result(cls, result: Any, start_time: float, final: bool,
+                    backing: bool = False) -> 'Reference':
         """Return the reference of a PlanResult whose sample 0 applies at ``start_time``."""
         return cls(t=np.asarray(result.times, dtype=float),
                    pos=np.asarray(result.pos, dtype=float),
                    vel=np.asarray(result.vel, dtype=float),
                    acc=np.asarray(result.acc, dtype=float),
                    yaw=np.unwrap(np.asarray(result.yaw, dtype=float)),
-                   start_time=float(start_time), final=final, result=result)
+                   start_time=float(start_time), final=final, result=result,
+                   backing=backing)
 
     @property
     def end_time(self) -> float:

@@ -133,6 +133,8 @@ RECEDING_DESCRIPTIONS = {
     'recovery_distance': ('how far a recovery backs off, m', 0.05, 5.0, True),
     'max_tracking_error': ('farther from the reference, re-plan from odometry, m',
                            0.01, 100.0, True),
+    'observed_horizon_s': ('no wheel on hidden ground (in view, never hit) over this much '
+                           'of a plan from now, s', 0.1, 60.0, True),
     'brake_decel': ('ordinary stops brake at this rate, and plans are checked under it, '
                     'm/s^2', 0.1, 10.0, True),
     'refit_distance': ('re-use the terrain fit within this distance when no cloud came, m',
