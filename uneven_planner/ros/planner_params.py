@@ -118,8 +118,9 @@ RECEDING_DESCRIPTIONS = {
                       'below the terrain model, m', 0.001, 10.0, True),
     'hidden_drop_radius': ('how far from hidden cells that evidence counts, m', 0.05, 10.0,
                            True),
-    'hidden_drop_clearance': ("every footprint keeps this much beyond its reach from a hidden "
-                              "drop's cells, m", 0.0, 5.0, True),
+    'hidden_drop_clearance': ('every footprint keeps this much beyond its reach from a hidden '
+                              "drop's cells, and every wheel from hidden ground ahead, m", 0.0,
+                              5.0, True),
     'region_half_width': ('half width of the planning region across the travel, m',
                           0.1, 10.0, True),
     'nominal_speed': ('speed a plan horizon is sized for, m/s (0: the fixed horizon)',
