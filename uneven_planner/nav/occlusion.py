@@ -77,32 +77,37 @@ class HiddenCells:
     """Hidden cells on a square grid of ``cell`` m whose cell [0, 0] has index ``origin``.
 
     ``mask`` holds the hidden cells, ``empty`` every cell of the patch with no return
-    (hidden or never in view), ``latched`` the depth (m, 0: none) of drops found earlier
+    (hidden or never in view), ``open`` the hidden cells of shadows that run into ground
+    never in view or off the patch (no observed ground closes them: how deep they go is not
+    bounded by anything seen), ``latched`` the depth (m, 0: none) of drops found earlier
     whose cells are still empty.
     """
 
     def __init__(self, mask: np.ndarray, empty: np.ndarray, origin: np.ndarray,
-                 cell: float, latched: Optional[np.ndarray] = None) -> None:
+                 cell: float, latched: Optional[np.ndarray] = None,
+                 open_: Optional[np.ndarray] = None) -> None:
         """Keep the (S, S) masks, the grid's index origin and its cell edge."""
         self.mask = mask
         self.empty = empty
         self.origin = origin
         self.cell = cell
         self.latched = np.zeros(mask.shape) if latched is None else latched
+        self.open = np.zeros(mask.shape, dtype=bool) if open_ is None else open_
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
         return grid_index(xy, self.cell, self.origin, self.mask.shape[0])
 
-    def at(self, xy: np.ndarray, within: float = 0.0) -> np.ndarray:
+    def at(self, xy: np.ndarray, within: float = 0.0, open_only: bool = False) -> np.ndarray:
         """Tell, for each of the (M, 2+) odom points, whether it is near a hidden cell.
 
-        Near: within ``within`` m of one (0: on one).
+        Near: within ``within`` m of one (0: on one); ``open_only``: of an open shadow's.
         """
         out = np.zeros(len(xy), dtype=bool)
-        if not self.mask.any():
+        mask = self.open if open_only else self.mask
+        if not mask.any():
             return out
-        mask = self.mask if within <= 0.0 else _within(self.mask, within / self.cell)
+        mask = mask if within <= 0.0 else _within(mask, within / self.cell)
         ij, inside = self.index(xy)
         out[inside] = mask[ij[inside, 0], ij[inside, 1]]
         return out
@@ -229,6 +234,11 @@ class ViewHistory:
         ij, inside = cells.index(points)
         cells.empty[ij[inside, 0], ij[inside, 1]] = False
         cells.mask = (self._far - self._near >= self.sweep) & cells.empty
+        if cells.mask.any():
+            labels, _ = ndimage.label(cells.mask, structure=np.ones((3, 3), dtype=bool))
+            unswept = (cells.empty & ~cells.mask) | ~in_disc
+            touching = ndimage.binary_dilation(unswept, structure=np.ones((3, 3), dtype=bool))
+            cells.open = np.isin(labels, np.unique(labels[touching & cells.mask]))
         self._drop[in_disc & ~cells.empty] = 0.0  # a latched drop ends where ground is hit
         cells.latched = np.where(cells.empty, self._drop, 0.0)
         return cells
