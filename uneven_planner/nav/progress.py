@@ -34,6 +34,10 @@ class ProgressMonitor:
         """Restart the clock without a verdict (a recovery manoeuvre is under way)."""
         self._since = float(now)
 
+    def pause(self, seconds: float) -> None:
+        """Take ``seconds`` off the clock (time without planning, as while stopped)."""
+        self._since += max(float(seconds), 0.0)
+
     def update(self, now: float, distance: float) -> str:
         """Return 'ok', 'recover' or 'give_up' for the distance to the goal at ``now``."""
         if not math.isfinite(self._since):

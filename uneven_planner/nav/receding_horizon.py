@@ -260,6 +260,7 @@ class RecedingHorizonPlanner:
             self._recovering_until = -math.inf
             self._verdicts.clear()
             self._progress.hold(float(now))
+            self._last_cycle = float(now)  # the stall clock starts afresh, not paused again
             self._stop(Status('emergency_stop', 'emergency stop engaged: holding, planning '
                               'nothing') if engaged else
                        Status('planning', 'emergency stop released: waiting for a plan'))
@@ -283,6 +284,7 @@ class RecedingHorizonPlanner:
             self._terrain = None
             self._fit_center = None
             self._recovering_until = -math.inf
+            self._last_cycle = -math.inf
             self._progress.hold(-math.inf)  # its clock restarts at the next cycle
             self._stop(Status('planning', message))
 
@@ -464,10 +466,11 @@ class RecedingHorizonPlanner:
             gate = self._gate(now)
             if gate is not None:
                 return gate, {'map_cells': len(self.map)}
-            if now - self._last_cycle > cfg.max_check_age_s:
-                # No cycle ran for a while (a stalled thread, a compile): time without
-                # planning is not time without progress, so the stall clock restarts.
-                self._progress.hold(now)
+            gap = now - self._last_cycle
+            if math.isfinite(gap) and gap > cfg.max_check_age_s:
+                # No cycle ran for a while (a stalled thread, a compile, an emergency stop):
+                # time without planning is not time without progress.
+                self._progress.pause(gap - cfg.max_check_age_s)
             self._last_cycle = now
             odom = self._odom
             robot = np.array([odom.x, odom.y])
