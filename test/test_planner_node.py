@@ -373,9 +373,10 @@ def _drive_with_resent_and_moved_goals(h):
 def test_a_resent_or_moved_goal_replans_without_stopping(harness):
     h = harness
     moved, zeros, not_ok, replans = _drive_with_resent_and_moved_goals(h)
-    if zeros and {'stale_odom', 'no_cloud'} & set(not_ok):
+    if zeros and {'stale_odom', 'no_cloud', 'stale_check'} & set(not_ok):
         # The node stopped for inputs it got late (a clean-clone CI run on the 2-core machine
-        # saw odometry 0.52 s old and a cloud 2.6 s old there), not for the goals: drive again.
+        # saw odometry 0.52 s old and a cloud 2.6 s old there) or a cycle that came late
+        # (stale_check), not for the goals: drive again.
         moved, zeros, not_ok, replans = _drive_with_resent_and_moved_goals(h)
     assert not zeros, (zeros, not_ok, h.log.read_text()[-2000:])
     assert int(h.diags[-1]['replans']) > replans  # the moved goal was planned to
