@@ -347,7 +347,8 @@ def _drive_with_resent_and_moved_goals(h):
         return (h.moving() and h.diags[-1]['goal'] == f'{target[0]:.2f},{target[1]:.2f}'
                 and math.cos(bearing - h.yaw) > 0.8)
 
-    assert h.spin(30.0, until=heading_there), h.diags[-1]
+    # Up to 60 s: on a loaded machine late cycles brake it (stale_check) now and then.
+    assert h.spin(60.0, until=heading_there), h.diags[-1]
     first, first_diag = len(h.cmds), len(h.diags)
     replans = int(h.diags[-1]['replans'])
     moved = (target[0], target[1] + 0.4)

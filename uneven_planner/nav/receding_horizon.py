@@ -822,9 +822,9 @@ class RecedingHorizonPlanner:
 
         Hidden ground of an open shadow (in the LiDAR's view, never hit, and running into
         ground never in view: beyond an edge or a crest, however deep), or within
-        ``hidden_drop_clearance`` of it, for every motion; unobserved ground (no map point in its coverage cell)
-        for a back-off, which drives into the blind disc. Ground never in view ahead (the
-        blind disc at the start) gets the benefit of the doubt.
+        ``hidden_drop_clearance`` of it, for every motion; unobserved ground (no map point
+        in its coverage cell) for a back-off, which drives into the blind disc. Ground never
+        in view ahead (the blind disc at the start) gets the benefit of the doubt.
         """
         wheels = self._wheel_points(pos, yaw)
         bad = np.zeros(len(wheels), dtype=bool)
