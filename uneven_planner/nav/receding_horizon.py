@@ -85,7 +85,8 @@ _SAME_GOAL = 0.01  # m: a re-sent goal this close is the same goal
 _LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
 _MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
 _MISFIT_POINTS = 4000  # map points the misfit is measured on: ~6 per coarse cell
-_TURN_STEP = math.radians(10.0)  # yaw step of the sweep that checks a turn in place
+_TURN_STEP = math.radians(10.0)  # a turn in place shorter than this is not swept
+_TURN_SAMPLES = 19  # headings of that sweep, <= 10 deg apart (one shape: compiled once)
 _BACK_OFF = 'along the back-off'
 
 
@@ -577,7 +578,9 @@ class RecedingHorizonPlanner:
         """Check the turn in place onto a plan that leaves from rest; None if it holds.
 
         The controller turns the robot from its heading onto the plan's before it drives
-        off, so every heading of that sweep must stand at rest (margin, residual).
+        off, so every heading of that sweep must stand at rest (margin, residual). A fixed
+        number of headings: a new array length would compile the pose model anew on the
+        planning thread, stalling it (and, through the GIL, the command timer) for seconds.
         """
         cfg = self.config
         speed = np.hypot(*np.asarray(result.vel).T)
@@ -586,10 +589,9 @@ class RecedingHorizonPlanner:
             return None
         turn = (float(np.asarray(result.yaw)[moving[0]]) - yaw + math.pi) % (2 * math.pi) \
             - math.pi
-        steps = int(math.ceil(abs(turn) / _TURN_STEP))
-        if steps == 0:
+        if abs(turn) < _TURN_STEP:
             return None
-        yaws = yaw + turn * np.linspace(0.0, 1.0, steps + 1)
+        yaws = yaw + turn * np.linspace(0.0, 1.0, _TURN_SAMPLES)
         x, y = np.full(yaws.shape, float(start[0])), np.full(yaws.shape, float(start[1]))
         margin, residual = self.planner.at_rest(terrain, x, y, yaws)
         worst = int(np.argmin(margin))
