@@ -87,7 +87,6 @@ _MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be rev
 _MISFIT_POINTS = 4000  # map points the misfit is measured on: ~6 per coarse cell
 _TURN_STEP = math.radians(10.0)  # a turn in place shorter than this is not swept
 _TURN_SAMPLES = 19  # headings of that sweep, <= 10 deg apart (one shape: compiled once)
-_BACK_OFF = 'along the back-off'
 
 
 def _spread(points: np.ndarray, count: int) -> np.ndarray:
@@ -258,7 +257,6 @@ class RecedingHorizonPlanner:
                 return False
             self._estop = engaged
             self._brake.halt()
-            self._recovering_until = -math.inf
             self._verdicts.clear()
             self._progress.hold(float(now))
             self._last_cycle = float(now)  # the stall clock starts afresh, not paused again
@@ -547,7 +545,8 @@ class RecedingHorizonPlanner:
         return terrain, fit_time, drops
 
     def _check_plan(self, result: Any, mask: np.ndarray, snap: dict,
-                    drops: Optional[HiddenDrops], what: str, seen: np.ndarray
+                    drops: Optional[HiddenDrops], what: str, seen: np.ndarray,
+                    backing: bool = False
                     ) -> tuple[Optional[Status], Optional[float], Optional[float]]:
         """Every gate a motion passes: (why it is refused or None, its margin, its residual).
 
@@ -570,7 +569,7 @@ class RecedingHorizonPlanner:
             status = self._hidden_drop(drops, pos, what)
         if status is None:
             status = self._unseen(snap, pos[seen], np.asarray(result.yaw)[seen], what,
-                                  backing=what == _BACK_OFF)
+                                  backing=backing)
         return status, margin, residual
 
     def _turn_in_place(self, terrain: FourierTerrain, start: Sequence[float], yaw: float,
@@ -801,7 +800,8 @@ class RecedingHorizonPlanner:
             return self._report(CycleReport(now, Status(
                 'recovering', f'back-off not planned ({error}); re-planning'), **base))
         whole = np.ones(len(result.times), dtype=bool)
-        check = self._check_plan(result, whole, snap, drops, _BACK_OFF, whole)[0]
+        check = self._check_plan(result, whole, snap, drops, 'along the back-off', whole,
+                                 backing=True)[0]
         if check is not None:
             return self._report(CycleReport(now, Status(
                 'recovering', f'back-off refused ({check.message}); re-planning'), **base))
