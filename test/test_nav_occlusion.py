@@ -1,9 +1,10 @@
 """Hidden cells and hidden drops (nav.occlusion) on synthetic maps, no ROS."""
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from uneven_planner.nav.occlusion import ViewHistory
+from uneven_planner.nav.occlusion import CellSet, ViewHistory
 
 FOOTPRINT = 0.5
 
@@ -117,3 +118,23 @@ def test_settings_are_validated():
         ViewHistory(cell=0.0)
     with pytest.raises(ValueError, match='finite'):
         ViewHistory().observe((np.nan, 0.0))
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.integers(0, 2 ** 32 - 1), st.floats(0.05, 1.0), st.sampled_from([0.1, 0.2, 0.3]))
+def test_cell_set_clearance_is_measured_from_the_point(seed, within, cell):
+    """A point is near a set cell exactly when its distance to the cell's square is under the
+    clearance, up to 0.21 cell of caution: a clearance never shrinks with the grid."""
+    rng = np.random.default_rng(seed)
+    mask = rng.random((12, 12)) < 0.08
+    origin = np.array([-6, -3])
+    points = rng.uniform(-2.5 * cell, 14.5 * cell, size=(200, 2)) + origin * cell
+    near = CellSet(mask, origin, cell).near(points, within)
+    lo = (np.argwhere(mask) + origin) * cell  # each set cell's lower corner
+    gap = np.maximum(np.maximum(lo[None] - points[:, None], points[:, None] - lo[None] - cell),
+                     0.0)
+    exact = np.hypot(gap[..., 0], gap[..., 1]).min(axis=1, initial=np.inf)
+    assert near[exact < within].all()
+    assert not near[exact >= within + 0.21 * cell].any()
+    inside = CellSet(mask, origin, cell).near(points, 0.0)
+    assert np.array_equal(inside, exact == 0.0)

@@ -28,6 +28,7 @@ from typing import Optional
 
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 _RECENTRE = 0.25  # fraction of the half size the robot may move before the grid follows it
 
@@ -49,28 +50,60 @@ def _within(mask: np.ndarray, radius_cells: float) -> np.ndarray:
     return ndimage.distance_transform_edt(~mask) <= radius_cells
 
 
-class HiddenDrops:
-    """Cells within a footprint of a hidden drop, and how deep its evidence is."""
+class CellSet:
+    """The set cells of a grid mask, and which points come within a distance of one.
 
-    def __init__(self, near: np.ndarray, origin: np.ndarray, cell: float, cells: int,
-                 depth_m: float, drop: np.ndarray) -> None:
-        """Keep the masks of the drop's cells and those near it (grid ``origin``, ``cell`` m)."""
-        self.near = near
+    The distance is from the point itself to the cell's square, never less than the true
+    one: a point is near where its distance to a set cell's centre is under ``within`` plus
+    the half diagonal (so at most 0.21 cell more than asked, along an axis). Measuring from
+    the point, not from the centre of the cell it falls in, keeps a clearance a clearance
+    whatever the grid: cell centre to cell centre it could shrink by a whole diagonal.
+    """
+
+    def __init__(self, mask: np.ndarray, origin: np.ndarray, cell: float) -> None:
+        """Keep the (S, S) ``mask`` of a grid of ``cell`` m whose cell [0, 0] has ``origin``."""
+        self.mask = mask
         self.origin = origin
         self.cell = cell
-        self.cells = cells
-        self.depth_m = depth_m
+        self._tree: Optional[cKDTree] = None
+
+    def near(self, xy: np.ndarray, within: float = 0.0) -> np.ndarray:
+        """Tell, for each of the (M, 2+) odom points, whether it is within ``within`` m of a cell.
+
+        ``within`` 0: whether it lies in a set cell.
+        """
+        xy = np.asarray(xy, dtype=float).reshape(len(xy), -1)[:, :2]
+        out = np.zeros(len(xy), dtype=bool)
+        if len(xy) == 0 or not self.mask.any():
+            return out
+        if within <= 0.0:
+            ij, inside = grid_index(xy, self.cell, self.origin, self.mask.shape[0])
+            out[inside] = self.mask[ij[inside, 0], ij[inside, 1]]
+            return out
+        if self._tree is None:
+            self._tree = cKDTree((np.argwhere(self.mask) + self.origin + 0.5) * self.cell)
+        reach = within + self.cell * math.sqrt(0.5)
+        distance, _ = self._tree.query(xy, k=1, distance_upper_bound=reach)
+        return distance < reach
+
+
+class HiddenDrops:
+    """The cells of the hidden drops, how deep their evidence is, and a footprint's reach."""
+
+    def __init__(self, drop: np.ndarray, origin: np.ndarray, cell: float, depth_m: float,
+                 footprint: float) -> None:
+        """Keep the (S, S) mask of the drops' cells (grid ``origin``, ``cell`` m)."""
         self.drop = drop
+        self.origin = origin
+        self.cell = cell
+        self.cells = int(np.count_nonzero(drop))
+        self.depth_m = depth_m
+        self.footprint = footprint
+        self._cells = CellSet(drop, origin, cell)
 
     def at(self, xy: np.ndarray) -> np.ndarray:
         """Tell, for each of the (M, 2+) odom points, whether a footprint there meets a drop."""
-        xy = np.asarray(xy, dtype=float)
-        out = np.zeros(len(xy), dtype=bool)
-        if self.cells == 0 or len(xy) == 0:
-            return out
-        ij, inside = grid_index(xy, self.cell, self.origin, self.near.shape[0])
-        out[inside] = self.near[ij[inside, 0], ij[inside, 1]]
-        return out
+        return self._cells.near(xy, self.footprint)
 
 
 class HiddenCells:
@@ -93,6 +126,7 @@ class HiddenCells:
         self.cell = cell
         self.latched = np.zeros(mask.shape) if latched is None else latched
         self.open = np.zeros(mask.shape, dtype=bool) if open_ is None else open_
+        self._sets: dict[bool, CellSet] = {}
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
@@ -101,16 +135,13 @@ class HiddenCells:
     def at(self, xy: np.ndarray, within: float = 0.0, open_only: bool = False) -> np.ndarray:
         """Tell, for each of the (M, 2+) odom points, whether it is near a hidden cell.
 
-        Near: within ``within`` m of one (0: on one); ``open_only``: of an open shadow's.
+        Near: within ``within`` m of one's square, measured from the point (0: on one);
+        ``open_only``: of an open shadow's.
         """
-        out = np.zeros(len(xy), dtype=bool)
-        mask = self.open if open_only else self.mask
-        if not mask.any():
-            return out
-        mask = mask if within <= 0.0 else _within(mask, within / self.cell)
-        ij, inside = self.index(xy)
-        out[inside] = mask[ij[inside, 0], ij[inside, 1]]
-        return out
+        if open_only not in self._sets:
+            self._sets[open_only] = CellSet(self.open if open_only else self.mask,
+                                            self.origin, self.cell)
+        return self._sets[open_only].near(xy, within)
 
     def drops(self, points: np.ndarray, residual: np.ndarray, drop_m: float,
               evidence_radius: float, footprint: float) -> HiddenDrops:
@@ -145,9 +176,7 @@ class HiddenCells:
         if held.any():
             drop |= held
             depth = max(depth, float(self.latched[held].max()))
-        cells = int(np.count_nonzero(drop))
-        near = _within(drop, footprint / self.cell) if cells else np.zeros(drop.shape, bool)
-        return HiddenDrops(near, self.origin, self.cell, cells, depth, drop)
+        return HiddenDrops(drop, self.origin, self.cell, depth, footprint)
 
 
 class ViewHistory:

@@ -824,14 +824,16 @@ class RecedingHorizonPlanner:
 
         Hidden ground of an open shadow (in the LiDAR's view, never hit, and running into
         ground never in view: beyond an edge or a crest, however deep), or within
-        ``hidden_drop_clearance`` of it, for every motion; unobserved ground (no map point
-        in its coverage cell) for a back-off, which drives into the blind disc. Ground never
-        in view ahead (the blind disc at the start) gets the benefit of the doubt.
+        ``hidden_drop_clearance`` (plus the tracking error) of it, for every motion; unobserved
+        ground (no map point in its coverage cell) for a back-off, which drives into the blind
+        disc. Ground never in view ahead (the blind disc at the start) gets the benefit of the
+        doubt.
         """
         wheels = self._wheel_points(pos, yaw)
         bad = np.zeros(len(wheels), dtype=bool)
         if snap['hidden'] is not None:
-            bad |= snap['hidden'].at(wheels, self.config.hidden_drop_clearance, open_only=True)
+            bad |= snap['hidden'].at(wheels, self.config.hidden_drop_clearance + snap['slack'],
+                                     open_only=True)
         kind = 'ground the LiDAR had in view but never hit'
         if backing and not bad.any():
             bad = ~snap['coverage'].observed_at(wheels)
