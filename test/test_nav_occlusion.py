@@ -123,8 +123,10 @@ def test_settings_are_validated():
 @settings(max_examples=60, deadline=None)
 @given(st.integers(0, 2 ** 32 - 1), st.floats(0.05, 1.0), st.sampled_from([0.1, 0.2, 0.3]))
 def test_cell_set_clearance_is_measured_from_the_point(seed, within, cell):
-    """A point is near a set cell exactly when its distance to the cell's square is under the
-    clearance, up to 0.21 cell of caution: a clearance never shrinks with the grid."""
+    """A point is near a set cell when its distance to the cell's square is under the clearance.
+
+    Up to 0.21 cell of caution, never less: a clearance does not shrink with the grid.
+    """
     rng = np.random.default_rng(seed)
     mask = rng.random((12, 12)) < 0.08
     origin = np.array([-6, -3])
