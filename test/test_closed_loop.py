@@ -6,12 +6,15 @@ reads the report and checks that no child process is left behind.
 
 import json
 import os
+import re
 import subprocess
 import sys
 
 import pytest
 
 from uneven_planner.core.terrain_file import save_terrain
+from uneven_planner.experiments.drops import course, Hazard, hazard_terrain, SAFE_M, \
+    wheel_margin
 from uneven_planner.sim.terrains import make_terrain
 
 
@@ -59,30 +62,33 @@ def test_sim_reaches_a_goal_beyond_one_patch(tmp_path):
                                               'plan', 'cmd_vel', 'goal_pose', '/clock')), counts
 
 
-def _pit_terrain(path, radius=1.6, depth=1.2):
-    """Flat 24 m ground with a steep-walled pit (walls ~70 deg) around the origin."""
-    import numpy as np
-    from uneven_planner.core.terrain_file import TerrainGrid
-    xs = np.arange(-12.0, 12.0 + 1e-9, 0.1)
-    gx, gy = np.meshgrid(xs, xs)
-    r = np.hypot(gx, gy)
-    wall = np.clip((radius - r) / 0.4, 0.0, 1.0)
-    save_terrain(path, TerrainGrid.centered(-depth * wall ** 2 * (3 - 2 * wall), 0.1))
+# A pit (the goal inside it), and a 0.8 m trench across the whole world whose floor the LiDAR
+# never sees (the goal beyond it): two geometries, neither on an axis, neither in the drops
+# experiment's draw (which the hidden-ground checks were tried against).
+HAZARDS = {
+    'pit': Hazard('pit', size_m=1.6, wall_deg=58.0, depth_m=1.0, heading=0.35),
+    'trench_0.8m': Hazard('trench', size_m=0.8, wall_deg=65.0, depth_m=0.5, heading=-0.6,
+                          length_m=40.0),
+}
 
 
 @pytest.mark.slow
-def test_goal_in_a_steep_pit_stops_at_its_rim_with_a_named_outcome(tmp_path):
+@pytest.mark.parametrize('name', sorted(HAZARDS))
+def test_a_drop_is_never_entered_and_the_robot_says_why(tmp_path, name):
     from uneven_planner.ros.sim_run import run_sim, SimRun
-    terrain = tmp_path / 'pit.npz'
-    _pit_terrain(terrain)
-    report = run_sim(SimRun(terrain_file=str(terrain), start=(-6.0, 0.3, 0.0), goal=(0.0, 0.0),
+    hazard = HAZARDS[name]
+    terrain = tmp_path / f'{name}.npz'
+    save_terrain(terrain, hazard_terrain(hazard))
+    start, goal = course(hazard)
+    report = run_sim(SimRun(terrain_file=str(terrain), start=start, goal=goal,
                             timeout_s=150.0, log_dir=str(tmp_path / 'logs'),
                             planner_overrides={'stuck_time_s': 10.0, 'recoveries': 0}))
     # 'stuck' too: plans were found, but each was stopped short of the drop's evidence.
     assert report['outcome'] in ('goal_unsafe', 'unreachable', 'stuck'), \
         report['planner_message']
     assert not report['tipped'] and report['time_s'] < 100.0  # ends well before the timeout
-    # At the rim, not in the pit; the drop is found ~4 m from the centre (receding_horizon.md).
-    assert 1.5 <= report['final_distance_m'] <= 4.5
-    assert report['planner_message']
+    margin = wheel_margin(hazard, report['executed'])
+    assert margin >= SAFE_M, f'a wheel came {margin:.2f} m from the rim'
+    assert re.search('unsafe|refused|hidden|never hit', report['planner_message']), \
+        report['planner_message']  # it says why
     assert _processes_mentioning(str(terrain)) == []
