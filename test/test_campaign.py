@@ -60,10 +60,10 @@ def test_variants_reach_the_nodes_as_parameters():
         .use_stability
 
 
-def _row(course, kind, label, outcome, margin, latencies=(100.0,)):
+def _row(course, kind, label, outcome, margin, latencies=(100.0,), struck=False):
     return {'key': f'{course}__{label}', 'course': course, 'kind': kind, 'seed': 1,
             'variant': label, 'label': label, 'sensing': 'on', 'outcome': outcome,
-            'reached': outcome == 'reached', 'tipped': outcome == 'tipped',
+            'reached': outcome == 'reached', 'tipped': outcome == 'tipped', 'struck': struck,
             'min_tipover_angle_deg': margin, 'mean_speed_mps': 0.5, 'picture': 'p.png',
             'planner_message': 'no way' if outcome == 'unreachable' else '',
             'replan_latencies_ms': list(latencies)}
@@ -71,22 +71,24 @@ def _row(course, kind, label, outcome, margin, latencies=(100.0,)):
 
 def test_summary_compares_variants_over_the_courses_all_of_them_completed():
     rows = [_row('00_bumpy_1', 'bumpy', 'planner', 'reached', 30.0, (100.0, 300.0)),
-            _row('00_bumpy_1', 'bumpy', 'baseline', 'reached', 20.0),
+            _row('00_bumpy_1', 'bumpy', 'baseline', 'reached', 20.0, struck=True),
             _row('01_rocks_1', 'rocks', 'planner', 'reached', 40.0),
             _row('01_rocks_1', 'rocks', 'baseline', 'tipped', 0.0)]
     summary = cl.summarize(rows)
     assert summary['planner']['reached'] == 2 and summary['planner']['success_rate'] == 1.0
     assert summary['baseline']['tipped'] == 1 and summary['baseline']['success_rate'] == 0.5
+    assert summary['baseline']['struck'] == 1 and summary['planner']['struck'] == 0
     assert summary['planner']['mean_min_tipover_deg'] == 35.0
     assert summary['planner']['mean_min_tipover_common_deg'] == 30.0  # bumpy only
     assert summary['baseline']['mean_min_tipover_common_deg'] == 20.0
     assert summary['planner']['replan_latency_ms']['max'] == 300.0  # pooled over its runs
     assert summary['baseline']['replan_latency_ms']['p50'] == 100.0
     kinds = cl.kind_table(rows)
-    assert kinds['rocks']['baseline'] == {'runs': 1, 'reached': 0, 'tipped': 1,
+    assert kinds['rocks']['baseline'] == {'runs': 1, 'reached': 0, 'tipped': 1, 'struck': 0,
                                           'mean_min_tipover_deg': 0.0}
     text = cl.markdown(rows, summary, kinds, 'uneven-planner experiment closed-loop')
-    assert '| planner | 2 / 2 | 100 % |' in text
+    assert '| planner | 2 / 2 | 100 % | 0 | 0 |' in text
+    assert '| baseline | 1 / 2 | 50 % | 1 | 1 |' in text
     assert '| rocks | 1 / 1, 40.0 | 0 / 1, 0.0 |' in text
     assert '01_rocks_1 baseline: **tipped** [picture](p.png)' in text
     assert 'uneven-planner experiment closed-loop' in text

@@ -46,7 +46,7 @@ def test_sim_reaches_a_goal_beyond_one_patch(tmp_path):
     assert proc.returncode == 0, proc.stdout + proc.stderr
     report = json.loads(report_path.read_text())
     assert report['reached'], report['outcome']
-    assert not report['tipped']
+    assert not report['tipped'] and report['chassis_contact_s'] == 0.0
     assert report['final_distance_m'] <= 0.5
     assert report['replans'] >= 2  # the goal is 9 m away: more than one patch
     assert report['cmd_vel_rate_hz'] >= 20.0
@@ -87,6 +87,7 @@ def test_a_drop_is_never_entered_and_the_robot_says_why(tmp_path, name):
     assert report['outcome'] in ('goal_unsafe', 'unreachable', 'stuck'), \
         report['planner_message']
     assert not report['tipped'] and report['time_s'] < 100.0  # ends well before the timeout
+    assert report['chassis_contact_s'] == 0.0
     margin = wheel_margin(hazard, report['executed'])
     assert margin >= SAFE_M, f'a wheel came {margin:.2f} m from the rim'
     assert re.search('unsafe|refused|hidden|never hit', report['planner_message']), \

@@ -355,6 +355,33 @@ def test_sigterm_stops_the_node_cleanly(gentle):
     assert 'real-time factor' in sim.log()
 
 
+def test_a_chassis_strike_is_told_from_a_tip_over(tmp_path):
+    # A 0.3 m kerb along x between the wheel tracks: the belly sits on it, upright.
+    coords = np.arange(-40, 41) * 0.05
+    gx, gy = np.meshgrid(coords, coords)
+    save_terrain(tmp_path / 'kerb.npz',
+                 TerrainGrid.centered(np.where(np.abs(gy) < 0.15, 0.3, 0.0), 0.05))
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv('ROS_DOMAIN_ID', '0')
+        sim = SimProcess(tmp_path / 'sim.log', tmp_path / 'kerb.npz', *EXACT_SENSING)
+        try:
+            def struck(after=0.0):
+                values = [{kv.key: kv.value for kv in s.status[0].values} for s in sim.status]
+                return [v for v in values if v['chassis_contact'] == 'true'
+                        and float(v['chassis_contact_s']) > after]
+
+            sim.spin_until(struck, STARTUP_S)
+            first = struck()[-1]
+            sim.spin_until(lambda: struck(float(first['chassis_contact_s']) + 0.5), 10.0)
+            last = sim.status[-1].status[0]
+            values = {kv.key: kv.value for kv in last.values}
+            assert values['tipped'] == 'false'
+            assert last.level == DiagnosticStatus.WARN and 'chassis' in last.message
+            assert 'chassis strike at' in sim.log() and 'tip-over at' not in sim.log()
+        finally:
+            sim.close()
+
+
 def test_odom_frame_points_twist_stamped_and_tip_over(tmp_path):
     grid = _tilted_terrain(tmp_path / 'tilted.npz', 6.0)
     with pytest.MonkeyPatch.context() as patch:

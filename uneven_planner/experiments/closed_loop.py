@@ -47,7 +47,8 @@ SENSING = ('on', 'off', 'both')
 # The sim's sensing noise (husky_sim_node parameters), all zero for a run without noise.
 NOISE_OFF = {'lidar_range_noise_m': 0.0, 'lidar_dropout': 0.0, 'odom_scale_error': 0.0,
              'odom_yaw_drift_deg_per_m': 0.0, 'noise_seed': 0}
-ROW_KEYS = ('outcome', 'reached', 'tipped', 'time_s', 'mean_speed_mps', 'path_length_m',
+ROW_KEYS = ('outcome', 'reached', 'tipped', 'chassis_contact_s', 'time_s', 'mean_speed_mps',
+            'path_length_m',
             'min_tipover_angle_deg', 'max_abs_roll_deg', 'max_abs_pitch_deg', 'replans_per_s',
             'final_distance_m', 'true_final_distance_m', 'odom_error_m', 'odom_yaw_error_deg',
             'planner_message',
@@ -191,6 +192,7 @@ def row_of(job: Job, report: dict) -> dict:
     row.update({k: report.get(k) for k in ROW_KEYS})
     row['reached'] = bool(row['reached'])
     row['tipped'] = bool(row['tipped'])
+    row['struck'] = bool((row['chassis_contact_s'] or 0.0) > 0.0)
     latency = report.get('replan_latency_ms') or {}
     row['replan_latency_p50_ms'] = latency.get('p50')
     row['replan_latency_p95_ms'] = latency.get('p95')
@@ -291,7 +293,9 @@ def _mean(values) -> Optional[float]:
 
 
 def summarize(rows: list[dict]) -> dict:
-    """Per variant: goals reached, success rate, tipped, worst-case margins, speed, latency.
+    """Per variant: goals reached, success rate, tipped, struck, worst margins, speed, latency.
+
+    ``struck``: runs with the chassis (belly or bumper) on the ground at any time.
 
     ``mean_min_tipover_common_deg`` averages the worst-case margin over the courses every
     variant completed (reached), the fair comparison; ``mean_min_tipover_deg`` over all runs.
@@ -311,6 +315,7 @@ def summarize(rows: list[dict]) -> dict:
             'reached': reached,
             'success_rate': reached / len(mine),
             'tipped': sum(r['tipped'] for r in mine),
+            'struck': sum(r['struck'] for r in mine),
             'errors': sum(r['outcome'] == 'error' for r in mine),
             'mean_min_tipover_deg': _mean(r['min_tipover_angle_deg'] for r in mine),
             'mean_min_tipover_common_deg': _mean(r['min_tipover_angle_deg'] for r in mine
@@ -323,7 +328,7 @@ def summarize(rows: list[dict]) -> dict:
 
 
 def kind_table(rows: list[dict]) -> dict:
-    """Per terrain kind and variant: runs, goals reached, tipped, mean worst-case margin."""
+    """Per terrain kind and variant: runs, goals reached, tipped, struck, mean worst margin."""
     table: dict[str, dict] = {}
     for kind in dict.fromkeys(r['kind'] for r in rows):
         table[kind] = {}
@@ -333,6 +338,7 @@ def kind_table(rows: list[dict]) -> dict:
                 table[kind][lab] = {
                     'runs': len(mine), 'reached': sum(r['reached'] for r in mine),
                     'tipped': sum(r['tipped'] for r in mine),
+                    'struck': sum(r['struck'] for r in mine),
                     'mean_min_tipover_deg': _mean(r['min_tipover_angle_deg'] for r in mine)}
     return table
 
@@ -348,13 +354,13 @@ def markdown(rows: list[dict], summary: dict, kinds: dict, command: str = '') ->
         lines += ['Command:', '', f'    {command}', '']
     courses = len({r['course'] for r in rows})
     lines += [f'{courses} courses, {len(rows)} runs.', '', '## Per variant', '',
-              '| variant | reached / runs | success | tipped | mean worst margin, all runs '
-              '(deg) | same, courses all reached (deg) | mean speed (m/s) | replan p50 / p95 '
-              '(ms) |', '|---|---|---|---|---|---|---|---|']
+              '| variant | reached / runs | success | tipped | chassis struck | mean worst '
+              'margin, all runs (deg) | same, courses all reached (deg) | mean speed (m/s) | '
+              'replan p50 / p95 (ms) |', '|---|---|---|---|---|---|---|---|---|']
     for lab, s in summary.items():
         lat = s['replan_latency_ms']
         lines.append(f'| {lab} | {s["reached"]} / {s["runs"]} | {100 * s["success_rate"]:.0f} % '
-                     f'| {s["tipped"]} | {_num(s["mean_min_tipover_deg"])} | '
+                     f'| {s["tipped"]} | {s["struck"]} | {_num(s["mean_min_tipover_deg"])} | '
                      f'{_num(s["mean_min_tipover_common_deg"])} ({s["common_courses"]}) | '
                      f'{_num(s["mean_speed_mps"], 2)} | {_num(lat["p50"], 0)} / '
                      f'{_num(lat["p95"], 0)} |')

@@ -225,6 +225,8 @@ class HuskySimNode(Node):
         self._last_clock = -1.0
         self._tipped = False
         self._chassis_contact = False
+        self._contact_s = 0.0  # sim seconds with the chassis on the ground
+        self._contact_checked = self.world.time
         self._attitude = (settled.roll, settled.pitch)
         self._achieved_rtf = math.nan
         self._scan_ms: list[float] = []  # LiDAR cost within the current RTF window
@@ -386,15 +388,29 @@ class HuskySimNode(Node):
                                                        stamp))
 
     def _check_tip(self, roll: float, pitch: float) -> None:
+        """Tell a tip-over (roll or pitch beyond the limits) from a chassis strike.
+
+        A strike (a link other than a wheel on the ground: the belly or a bumper) does not
+        end the run; its time adds to ``chassis_contact_s``, and the robot may go on or stay
+        high-centred.
+        """
         contact = self.world.chassis_touches_ground()
         beyond = abs(roll) > self._tip_limits[0] or abs(pitch) > self._tip_limits[1]
+        now = self.world.time
+        if self._chassis_contact:
+            self._contact_s += now - self._contact_checked
+        self._contact_checked = now
         changed = contact != self._chassis_contact
+        if contact and not self._chassis_contact:
+            self.get_logger().warning(
+                f'chassis strike at sim time {now:.2f} s: roll {math.degrees(roll):.1f} deg, '
+                f'pitch {math.degrees(pitch):.1f} deg')
         self._chassis_contact = contact
-        if (beyond or contact) and not self._tipped:
+        if beyond and not self._tipped:
             self._tipped = True
             changed = True
             self.get_logger().error(
-                f'tip-over at sim time {self.world.time:.2f} s: roll {math.degrees(roll):.1f} '
+                f'tip-over at sim time {now:.2f} s: roll {math.degrees(roll):.1f} '
                 f'deg, pitch {math.degrees(pitch):.1f} deg, chassis contact {contact}')
         if changed:
             self._publish_status()
@@ -404,6 +420,8 @@ class HuskySimNode(Node):
         status = DiagnosticStatus(name=f'{self.get_name()}: vehicle', hardware_id='husky_sim')
         if self._tipped:
             status.level, status.message = DiagnosticStatus.ERROR, 'tipped over'
+        elif self._chassis_contact:
+            status.level, status.message = DiagnosticStatus.WARN, 'chassis on the ground'
         elif self._achieved_rtf < 0.8 * self._rtf:
             status.level = DiagnosticStatus.WARN
             status.message = f'slower than requested (real-time factor {self._achieved_rtf:.2f})'
@@ -413,6 +431,7 @@ class HuskySimNode(Node):
         values = {
             'tipped': str(self._tipped).lower(),
             'chassis_contact': str(self._chassis_contact).lower(),
+            'chassis_contact_s': f'{self._contact_s:.3f}',
             'roll_deg': f'{math.degrees(roll):.2f}',
             'pitch_deg': f'{math.degrees(pitch):.2f}',
             'sim_time': f'{self.world.time:.3f}',

@@ -55,6 +55,7 @@ class SimMonitor(Node):
         reliable = QoSProfile(depth=50)
         self.track: list[tuple[float, ...]] = []
         self.tipped = False
+        self._contacts: list[tuple[float, bool]] = []  # (sim time, chassis on the ground)
         self.replan_latencies_ms: list[float] = []
         self._last_cycle: Optional[int] = None
         self._status_counts: dict[str, int] = {}
@@ -132,9 +133,30 @@ class SimMonitor(Node):
 
     def _on_sim_status(self, msg: DiagnosticArray) -> None:
         for status in msg.status:
-            for kv in status.values:
-                if kv.key == 'tipped' and kv.value.lower() == 'true':
-                    self.tipped = True
+            values = {kv.key: kv.value for kv in status.values}
+            if values.get('tipped', '').lower() == 'true':
+                self.tipped = True
+            if 'chassis_contact' in values and 'sim_time' in values:
+                try:
+                    stamp = float(values['sim_time'])
+                except ValueError:
+                    continue
+                self._contacts.append((stamp, values['chassis_contact'].lower() == 'true'))
+
+    def chassis_contact_s(self, since: float, until: float) -> float:
+        """Sim seconds in [since, until] with the chassis on the ground (belly or bumper).
+
+        Integrated over the sim's status messages, which it sends on every change.
+        """
+        total, on_since = 0.0, None
+        for stamp, contact in sorted(self._contacts) + [(until, False)]:
+            stamp = min(max(stamp, since), until)
+            if on_since is not None and not contact:
+                total += stamp - on_since
+                on_since = None
+            elif contact and on_since is None:
+                on_since = stamp
+        return total
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

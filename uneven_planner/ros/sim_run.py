@@ -233,6 +233,8 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
         **monitor.final_errors(run.goal),
         'time_s': duration,
         'path_length_m': path,
+        'chassis_contact_s': monitor.chassis_contact_s(t_goal, float(track[-1, 0]) if len(track)
+                                                       else t_goal),
         'mean_speed_mps': path / duration if duration > 0 else 0.0,
         'replans_per_s': len(monitor.replan_latencies_ms) / duration if duration > 0 else 0.0,
         'planner_message': monitor.planner_message,
