@@ -14,14 +14,14 @@ import pytest
 from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
 from uneven_planner.errors import UserError
 from uneven_planner.experiments import closed_loop as cl
-from uneven_planner.sim.terrains import KINDS, make_terrain
+from uneven_planner.sim.terrains import make_terrain
 
 
 def test_courses_cover_every_kind_with_several_seeds_and_stay_on_the_terrain():
     courses = [cl.course(i) for i in range(cl.DEFAULT_COURSES)]
     assert len(courses) >= 24
-    assert {c.kind for c in courses} == set(KINDS)
-    for kind in KINDS:
+    assert {c.kind for c in courses} == set(cl.CAMPAIGN_KINDS)
+    for kind in cl.CAMPAIGN_KINDS:
         assert len({c.seed for c in courses if c.kind == kind}) >= 2
     assert 0 not in {c.seed for c in courses}  # the tuning seed
     lengths = [c.straight_m for c in courses]

@@ -7,7 +7,7 @@ from scipy import ndimage
 from uneven_planner.core.terrain_file import load_terrain
 from uneven_planner.sim.terrains import (
     default_terrain_path, HAZARD_GOAL, HAZARD_START, make_terrain, MAX_SLOPE_DEG,
-    max_slope_deg, ROUGH_KINDS, ROUGH_MAX_SLOPE_DEG, SMOOTH_KINDS)
+    max_slope_deg, ROUGH_KINDS, ROUGH_MAX_SLOPE_DEG, SMOOTH_KINDS, STEEP_KINDS)
 
 
 @pytest.mark.parametrize('kind', SMOOTH_KINDS)
@@ -187,3 +187,58 @@ def test_ledges_are_terraces_with_5_to_15_cm_steps(seed):
                 steps.append(abs(level[i] - level[j]))
     assert len(steps) >= 5
     assert 0.049 < min(steps) and max(steps) < 0.151
+
+
+def _passable(grid, limit_deg=20.0, half_width=0.4):
+    """Cells a Husky's footprint fits on with no slope under it above ``limit_deg``."""
+    slope = np.degrees(np.arctan(np.hypot(*np.gradient(grid.heights, grid.resolution))))
+    reach = int(np.ceil(half_width / grid.resolution))
+    return ndimage.binary_erosion(slope <= limit_deg, np.ones((2 * reach + 1,) * 2, bool))
+
+
+def _cell(grid, x, y):
+    """Row and column index (or arrays of them) of the cells holding points (x, y)."""
+    return (np.rint((np.asarray(y) - grid.origin[1]) / grid.resolution).astype(int),
+            np.rint((np.asarray(x) - grid.origin[0]) / grid.resolution).astype(int))
+
+
+@pytest.mark.parametrize('kind', STEEP_KINDS)
+@pytest.mark.parametrize('seed', [0, 1, 2])
+def test_steep_kinds_block_the_way_and_leave_a_way_round_unless_closed(kind, seed):
+    grid = make_terrain(kind, seed)
+    np.testing.assert_array_equal(grid.heights, make_terrain(kind, seed).heights)
+    xs = np.linspace(-8.0, 8.0, 321)
+    profile = grid.height_at(xs, np.zeros_like(xs))
+    slope = np.degrees(np.arctan(np.hypot(*np.gradient(grid.heights, grid.resolution))))
+    rows, cols = _cell(grid, xs, np.zeros_like(xs))
+    # The straight line meets ground steeper than the Husky holds (30 deg of side slope).
+    assert slope[rows, cols].max() > 30.0, profile.ptp()
+    labels, _ = ndimage.label(_passable(grid))
+    start = labels[_cell(grid, -8.0, 0.0)]
+    goal = labels[_cell(grid, 0.0 if kind == 'moat' else 8.0, 0.0)]
+    if kind == 'boulders':
+        return  # the ends may stand on one; the way between them: the test below
+    assert start > 0 and goal > 0  # both ends stand on safe ground
+    if kind == 'moat':
+        assert start != goal  # no safe way onto the island
+    else:
+        assert start == goal
+
+
+@pytest.mark.parametrize('seed', [0, 3])
+def test_boulders_stand_taller_than_the_belly_clearance(seed):
+    grid = make_terrain('boulders', seed)
+    h, res = grid.heights, grid.resolution
+    residual = h - ndimage.median_filter(h, size=int(2.5 / res))
+    labels, count = ndimage.label(residual > 0.03)
+    tops = ndimage.maximum(residual, labels, np.arange(1, count + 1))
+    assert count > 50
+    assert np.all(tops > 0.13) and np.all(tops < 0.42)
+    assert np.percentile(tops, 90) > 0.3
+    passable = _passable(grid)
+    labels, _ = ndimage.label(passable)  # ground between them joins the ends
+    ends = []
+    for x in (-8.0, 8.0):  # the safe cell nearest to each end of the way
+        free = np.argwhere(passable)
+        ends.append(tuple(free[np.argmin(np.hypot(*(free - _cell(grid, x, 0.0)).T))]))
+    assert labels[ends[0]] == labels[ends[1]] > 0

@@ -59,8 +59,8 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: Optional[i
         _save(out_dir, 'imu_attitude.json', payload)
         return table
     if name == 'terrains':
-        from uneven_planner.experiments.terrain_figures import plot_rough_kinds
-        return 'wrote ' + ', '.join(plot_rough_kinds(out_dir, seed))
+        from uneven_planner.experiments.terrain_figures import plot_kinds
+        return 'wrote ' + ', '.join(plot_kinds(out_dir, seed))
     if name == 'closed-loop':
         from uneven_planner.experiments.closed_loop import run_campaign
         return run_campaign(out_dir, courses=pairs, **(campaign or {}))['table']

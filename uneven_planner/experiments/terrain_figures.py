@@ -13,7 +13,7 @@ import numpy as np
 
 from uneven_planner.core.terrain_file import TerrainGrid
 from uneven_planner.plots import draw_terrain
-from uneven_planner.sim.terrains import make_terrain, max_slope_deg, ROUGH_KINDS
+from uneven_planner.sim.terrains import make_terrain, max_slope_deg, ROUGH_KINDS, STEEP_KINDS
 
 CLOSE_UP = 3.0  # metres, half side of the close-up
 
@@ -47,10 +47,10 @@ def plot_terrain(grid: TerrainGrid, path: str, title: str) -> None:
     plt.close(fig)
 
 
-def plot_rough_kinds(out_dir: str, seed: int = 0) -> list[str]:
-    """One picture per rough kind, ``terrain_<kind>.png`` in ``out_dir``; returns the paths."""
+def plot_kinds(out_dir: str, seed: int = 0) -> list[str]:
+    """One picture per rough and steep kind, ``terrain_<kind>.png`` in ``out_dir``; the paths."""
     paths = []
-    for kind in ROUGH_KINDS:
+    for kind in ROUGH_KINDS + STEEP_KINDS:
         path = os.path.join(out_dir, f'terrain_{kind}.png')
         plot_terrain(make_terrain(kind, seed), path, f'{kind} (seed {seed})')
         paths.append(path)

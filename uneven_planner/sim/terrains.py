@@ -20,7 +20,12 @@ stands on three wheels and a coarse terrain model fails. Sizes are "across" at h
   smoothstep ramp no steeper than 22 deg, along the contours of a gently curved field.
 
 Every rough grid is capped at ``ROUGH_MAX_SLOPE_DEG`` (25 deg) and its relief stays below ~1 m
-over 20 m. Pure NumPy; the same (kind, seed, size, resolution) always gives the same grid.
+over 20 m.
+
+Steep kinds (``STEEP_KINDS``, ``sim.steep_terrains``): embankments, steep ridges, drop-offs,
+trenches and boulders where a Husky can tip over or high-centre, and a closed course (a goal
+ringed by a moat), uncapped. Pure NumPy; the same (kind, seed, size, resolution) always
+gives the same grid.
 """
 
 from __future__ import annotations
@@ -31,26 +36,22 @@ from pathlib import Path
 import numpy as np
 
 from uneven_planner.core.terrain_file import TerrainGrid
+from uneven_planner.sim import steep_terrains
+from uneven_planner.sim.terrain_shapes import (bumps, FWHM, GAUSS_SLOPE, gradient_norm,
+                                               line_distance, max_slope_deg_of, rolling, scaled,
+                                               smoothstep)
 
 SMOOTH_KINDS = ('hills', 'ditch', 'ridge', 'slope', 'hazard')
 ROUGH_KINDS = ('bumpy', 'rocks', 'gully', 'ledges')
-KINDS = SMOOTH_KINDS + ROUGH_KINDS
+STEEP_KINDS = steep_terrains.STEEP_KINDS
+KINDS = SMOOTH_KINDS + ROUGH_KINDS + STEEP_KINDS
 MAX_SLOPE_DEG = 20.0
 ROUGH_MAX_SLOPE_DEG = 25.0
 MAX_SIZE = 40.0  # metres: the largest terrain side make_terrain accepts
-# Gaussian full width at half maximum, in standard deviations.
-FWHM = 2.0 * np.sqrt(2.0 * np.log(2.0))
-# The steepest flank of a unit Gaussian exp(-r^2 / 2 sigma^2), times sigma.
-GAUSS_SLOPE = np.exp(-0.5)
 DEFAULT_TERRAIN_FILE = 'default_terrain.npz'
 # The demo mission of the ``hazard`` kind: the obstacle sits midway on the straight line.
 HAZARD_START = (-5.0, 0.0)
 HAZARD_GOAL = (5.0, 0.0)
-
-
-def _gradient_norm(heights: np.ndarray, resolution: float) -> np.ndarray:
-    gy, gx = np.gradient(heights, resolution)
-    return np.hypot(gx, gy)
 
 
 def max_slope_deg(grid: TerrainGrid) -> float:
@@ -58,67 +59,30 @@ def max_slope_deg(grid: TerrainGrid) -> float:
     return max_slope_deg_of(grid.heights, grid.resolution)
 
 
-def max_slope_deg_of(heights: np.ndarray, resolution: float) -> float:
-    """Steepest slope of a height array in degrees (central differences)."""
-    return float(np.degrees(np.arctan(_gradient_norm(heights, resolution).max())))
-
-
-def _scaled(heights: np.ndarray, resolution: float, slope_deg: float) -> np.ndarray:
-    """``heights`` scaled so that its steepest cell has the given slope."""
-    steepest = _gradient_norm(heights, resolution).max()
-    if steepest <= 0.0:
-        return heights
-    return heights * (np.tan(np.radians(slope_deg)) / steepest)
-
-
-def _bumps(rng: np.random.Generator, gx: np.ndarray, gy: np.ndarray, count: int,
-           sigma: tuple[float, float]) -> np.ndarray:
-    """Sum of ``count`` Gaussian bumps of random sign, centre and width (unscaled)."""
-    span_x = (gx.min() - 2.0, gx.max() + 2.0)
-    span_y = (gy.min() - 2.0, gy.max() + 2.0)
-    heights = np.zeros_like(gx)
-    for _ in range(count):
-        cx, cy = rng.uniform(*span_x), rng.uniform(*span_y)
-        s = rng.uniform(*sigma)
-        heights += rng.normal() * s * np.exp(-((gx - cx) ** 2 + (gy - cy) ** 2) / (2 * s * s))
-    return heights
-
-
-def _line_distance(gx: np.ndarray, gy: np.ndarray, point: tuple[float, float],
-                   direction_rad: float) -> np.ndarray:
-    """Signed distance of each grid point from the line through ``point`` along a heading."""
-    return (-(gx - point[0]) * np.sin(direction_rad) + (gy - point[1]) * np.cos(direction_rad))
-
-
-def _smoothstep(t: np.ndarray) -> np.ndarray:
-    t = np.clip(t, 0.0, 1.0)
-    return t * t * (3.0 - 2.0 * t)
-
-
 def _hills(rng, gx, gy, res):
     count = max(4, int(np.ptp(gx) * np.ptp(gy) / 12.0))
-    return _scaled(_bumps(rng, gx, gy, count, (1.0, 3.0)), res, rng.uniform(10.0, 17.0))
+    return scaled(bumps(rng, gx, gy, count, (1.0, 3.0)), res, rng.uniform(10.0, 17.0))
 
 
 def _ditch(rng, gx, gy, res):
     # A trench roughly along y through the middle: a path along x has to cross it.
     direction = np.pi / 2 + rng.uniform(-0.3, 0.3)
-    d = _line_distance(gx, gy, (rng.uniform(-0.5, 0.5), 0.0), direction)
+    d = line_distance(gx, gy, (rng.uniform(-0.5, 0.5), 0.0), direction)
     width = rng.uniform(0.7, 1.2)
     trench = -np.exp(-d ** 2 / (2 * width ** 2))
     count = max(4, int(np.ptp(gx) * np.ptp(gy) / 15.0))
-    around = _scaled(_bumps(rng, gx, gy, count, (1.2, 3.0)), res, rng.uniform(4.0, 7.0))
-    return _scaled(trench, res, rng.uniform(14.0, 18.0)) + around
+    around = scaled(bumps(rng, gx, gy, count, (1.2, 3.0)), res, rng.uniform(4.0, 7.0))
+    return scaled(trench, res, rng.uniform(14.0, 18.0)) + around
 
 
 def _ridge(rng, gx, gy, res):
     direction = rng.uniform(0.0, np.pi)
-    d = _line_distance(gx, gy, (rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)), direction)
+    d = line_distance(gx, gy, (rng.uniform(-1.0, 1.0), rng.uniform(-1.0, 1.0)), direction)
     width = rng.uniform(0.8, 1.6)
     crest = np.exp(-d ** 2 / (2 * width ** 2))
     count = max(4, int(np.ptp(gx) * np.ptp(gy) / 15.0))
-    around = _scaled(_bumps(rng, gx, gy, count, (1.2, 3.0)), res, rng.uniform(4.0, 7.0))
-    return _scaled(crest, res, rng.uniform(14.0, 18.0)) + around
+    around = scaled(bumps(rng, gx, gy, count, (1.2, 3.0)), res, rng.uniform(4.0, 7.0))
+    return scaled(crest, res, rng.uniform(14.0, 18.0)) + around
 
 
 def _slope(rng, gx, gy, res):
@@ -127,32 +91,26 @@ def _slope(rng, gx, gy, res):
     plane = np.tan(np.radians(tilt)) * (gx * np.cos(heading) + gy * np.sin(heading))
     # A mesa: a ramp up, a plateau, a ramp down, across a second random direction.
     across = rng.uniform(-np.pi, np.pi)
-    d = _line_distance(gx, gy, (0.0, 0.0), across)
+    d = line_distance(gx, gy, (0.0, 0.0), across)
     ramp_length = rng.uniform(3.0, 5.0)
     plateau = rng.uniform(3.0, 6.0)
-    mesa = (_smoothstep((d + plateau / 2 + ramp_length) / ramp_length)
-            - _smoothstep((d - plateau / 2) / ramp_length))
-    rough = _scaled(_bumps(rng, gx, gy, max(4, int(np.ptp(gx) * np.ptp(gy) / 20.0)), (1.5, 3.0)),
-                    res, 2.0)
-    return plane + _scaled(mesa, res, rng.uniform(10.0, 16.0)) + rough
+    mesa = (smoothstep((d + plateau / 2 + ramp_length) / ramp_length)
+            - smoothstep((d - plateau / 2) / ramp_length))
+    rough = scaled(bumps(rng, gx, gy, max(4, int(np.ptp(gx) * np.ptp(gy) / 20.0)), (1.5, 3.0)),
+                   res, 2.0)
+    return plane + scaled(mesa, res, rng.uniform(10.0, 16.0)) + rough
 
 
 def _hazard(rng, gx, gy, res):
     # Gentle undulations plus one steep hill or pit midway between start and goal.
     count = max(4, int(np.ptp(gx) * np.ptp(gy) / 12.0))
-    undulations = _scaled(_bumps(rng, gx, gy, count, (1.5, 3.0)), res, rng.uniform(4.0, 6.0))
+    undulations = scaled(bumps(rng, gx, gy, count, (1.5, 3.0)), res, rng.uniform(4.0, 6.0))
     mid = 0.5 * (np.asarray(HAZARD_START) + np.asarray(HAZARD_GOAL))
     cx, cy = mid + rng.uniform(-0.3, 0.3, size=2)
     sx, sy = rng.uniform(1.2, 1.6), rng.uniform(1.2, 1.6)
     sign = rng.choice([-1.0, 1.0])
     hazard = sign * np.exp(-0.5 * (((gx - cx) / sx) ** 2 + ((gy - cy) / sy) ** 2))
-    return undulations + _scaled(hazard, res, rng.uniform(17.0, 19.0))
-
-
-def _rolling(rng, gx, gy, res, slope_deg):
-    """Gentle rolling ground: wide Gaussian bumps (sigma 3-6 m) scaled to ``slope_deg``."""
-    count = max(4, int(np.ptp(gx) * np.ptp(gy) / 40.0))
-    return _scaled(_bumps(rng, gx, gy, count, (3.0, 6.0)), res, slope_deg)
+    return undulations + scaled(hazard, res, rng.uniform(17.0, 19.0))
 
 
 def _bumpy(rng, gx, gy, res):
@@ -167,16 +125,16 @@ def _bumpy(rng, gx, gy, res):
         field += rng.choice([-1.0, 1.0]) * np.exp(-((gx - cx) ** 2 + (gy - cy) ** 2) / (2 * s * s))
     field *= rng.uniform(0.055, 0.075) / field.std()
     if max_slope_deg_of(field, res) > 22.0:
-        field = _scaled(field, res, 22.0)
-    return field + _rolling(rng, gx, gy, res, rng.uniform(3.0, 5.0))
+        field = scaled(field, res, 22.0)
+    return field + rolling(rng, gx, gy, res, rng.uniform(3.0, 5.0))
 
 
 def _rocks(rng, gx, gy, res):
     # A hillside (a smoothstep ramp across a random direction) with boulders strewn over it.
-    d = _line_distance(gx, gy, (rng.uniform(-2.0, 2.0), 0.0), rng.uniform(0.0, np.pi))
+    d = line_distance(gx, gy, (rng.uniform(-2.0, 2.0), 0.0), rng.uniform(0.0, np.pi))
     ramp_length = rng.uniform(9.0, 12.0)
-    ground = rng.uniform(0.4, 0.6) * _smoothstep(d / ramp_length + 0.5)
-    ground = ground + _rolling(rng, gx, gy, res, 2.0)
+    ground = rng.uniform(0.4, 0.6) * smoothstep(d / ramp_length + 0.5)
+    ground = ground + rolling(rng, gx, gy, res, 2.0)
     rocks = np.zeros_like(gx)
     centres: list[tuple[float, float]] = []
     wanted = int(np.ptp(gx) * np.ptp(gy) / 12.0)
@@ -202,13 +160,13 @@ def _gully(rng, gx, gy, res):
     along = gx * np.cos(direction) + gy * np.sin(direction)
     wiggle = rng.uniform(0.3, 0.8) * np.sin(2 * np.pi * along / rng.uniform(10.0, 16.0)
                                             + rng.uniform(0.0, 2 * np.pi))
-    d = _line_distance(gx, gy, (rng.uniform(-0.5, 0.5), 0.0), direction) + wiggle
+    d = line_distance(gx, gy, (rng.uniform(-0.5, 0.5), 0.0), direction) + wiggle
     depth = rng.uniform(0.3, 0.6)
     # Flanks no steeper than 22 deg: FWHM >= GAUSS_SLOPE FWHM depth / tan(22 deg).
     narrowest = max(1.0, GAUSS_SLOPE * FWHM * depth / np.tan(np.radians(22.0)))
     sigma = rng.uniform(narrowest, max(narrowest, 2.0)) / FWHM
     channel = -depth * np.exp(-d ** 2 / (2 * sigma * sigma))
-    return channel + _rolling(rng, gx, gy, res, rng.uniform(3.0, 5.0))
+    return channel + rolling(rng, gx, gy, res, rng.uniform(3.0, 5.0))
 
 
 def _ledges(rng, gx, gy, res):
@@ -217,15 +175,15 @@ def _ledges(rng, gx, gy, res):
     # 1.5 s_k / tan(22 deg) in g, steeper nowhere than 22 deg where |grad g| <= 1.
     heading = rng.uniform(-np.pi, np.pi)
     g = gx * np.cos(heading) + gy * np.sin(heading)
-    g = g + _scaled(_bumps(rng, gx, gy, max(4, int(np.ptp(gx) * np.ptp(gy) / 60.0)),
-                           (4.0, 7.0)), res, 12.0)
-    g = g / _gradient_norm(g, res).max()
+    g = g + scaled(bumps(rng, gx, gy, max(4, int(np.ptp(gx) * np.ptp(gy) / 60.0)),
+                         (4.0, 7.0)), res, 12.0)
+    g = g / gradient_norm(g, res).max()
     heights = np.zeros_like(gx)
     level = g.min() + rng.uniform(0.0, 1.0)
     while level < g.max():
         step = rng.uniform(0.05, 0.15) * (1.0 if rng.uniform() < 0.75 else -1.0)
         ramp = 1.5 * abs(step) / np.tan(np.radians(22.0))
-        heights += step * _smoothstep((g - level) / ramp + 0.5)
+        heights += step * smoothstep((g - level) / ramp + 0.5)
         level += rng.uniform(1.2, 3.0) + ramp
     return heights
 
@@ -240,6 +198,7 @@ _GENERATORS = {
     'rocks': _rocks,
     'gully': _gully,
     'ledges': _ledges,
+    **steep_terrains.GENERATORS,
 }
 
 
@@ -255,7 +214,7 @@ def make_terrain(kind: str, seed: int, size: float = 30.0,
         ``slope`` (an inclined plane with a ramped mesa), ``hazard`` (the demo: gentle
         undulations with a steep hill or pit midway between (-5, 0) and (5, 0), narrow
         enough to drive around); the rough kinds ``bumpy``, ``rocks``, ``gully`` and
-        ``ledges`` of the module docstring.
+        ``ledges`` of the module docstring; the steep kinds of ``sim.steep_terrains``.
     seed
         random seed; equal arguments give equal grids.
     size
@@ -282,9 +241,10 @@ def make_terrain(kind: str, seed: int, size: float = 30.0,
     gx, gy = np.meshgrid(coords, coords)
     rng = np.random.default_rng([int(seed), KINDS.index(kind)])
     heights = _GENERATORS[kind](rng, gx, gy, resolution)
-    cap = ROUGH_MAX_SLOPE_DEG if kind in ROUGH_KINDS else MAX_SLOPE_DEG
-    if max_slope_deg_of(heights, resolution) > cap:
-        heights = _scaled(heights, resolution, cap)
+    if kind not in STEEP_KINDS:
+        cap = ROUGH_MAX_SLOPE_DEG if kind in ROUGH_KINDS else MAX_SLOPE_DEG
+        if max_slope_deg_of(heights, resolution) > cap:
+            heights = scaled(heights, resolution, cap)
     return TerrainGrid.centered(heights, resolution)
 
 
