@@ -58,6 +58,7 @@
     max_residual_m: 0.08            # largest accepted four-wheel residual ahead ('unsafe')
     safety_horizon_s: 10.0          # s of each plan that are checked (all of a final plan)
     max_attitude_deg: 30.0          # largest predicted roll / pitch ahead ('unsafe')
+    min_body_clearance_m: 0.05      # m, the chassis underside above the ground along a plan
     max_misfit_m: 0.15              # m, largest terrain-model misfit to observed ground
                                     # around a plan or a goal ('unsafe', 'goal_unsafe')
     hidden_drop_check: true         # refuse plans onto hidden drops ('unsafe'): ground in the
@@ -113,6 +114,9 @@
       base_link_height: 0.14493     # m, base_link above the contact plane at rest
       mass: 44.0                    # kg
       com: [-0.067, 0.0, 0.08307]   # m, centre of mass in base_link
+      chassis_half_length: 0.5037   # m, the chassis underside spans x = +-this
+      chassis_half_width: 0.28545   # m, and y = +-this (husky.urdf's collision box)
+      chassis_floor: 0.00877        # m, the underside below base_link (0.136 m above ground)
 
     # --- trajectory optimiser (uneven_planner.core.planner.PlannerConfig; these mirror its
     # defaults, which test_planner_node checks) --------------------------------------------

@@ -31,7 +31,7 @@ class State:
 
     x: float
     y: float
-    z: float = 0.0
+    z: float = 0.14493  # base_link over level ground at height 0 (VEHICLE.base_link_height)
     roll: float = 0.0
     pitch: float = 0.0
     yaw: float = 0.0
@@ -99,14 +99,14 @@ class KinematicPlanner:
 def flat_poses(terrain, pos, yaw):
     """Level poses on the terrain's height under each position, wheels on that plane."""
     k = len(pos)
-    z = np.asarray(height(terrain, pos[:, 0], pos[:, 1]))
+    ground = np.asarray(height(terrain, pos[:, 0], pos[:, 1]))
     wheels = VEHICLE.wheel_centers()[:, :2]
     c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
     contacts = np.stack([pos[:, :1] + c * wheels[:, 0] - s * wheels[:, 1],
                          pos[:, 1:] + s * wheels[:, 0] + c * wheels[:, 1],
-                         np.repeat(z[:, None] - VEHICLE.base_link_height, 4, axis=1)], -1)
-    return SimpleNamespace(z=z, roll=np.zeros(k), pitch=np.zeros(k), residual=np.zeros(k),
-                           contacts=contacts)
+                         np.repeat(ground[:, None], 4, axis=1)], -1)
+    return SimpleNamespace(z=ground + VEHICLE.base_link_height, roll=np.zeros(k),
+                           pitch=np.zeros(k), residual=np.zeros(k), contacts=contacts)
 
 
 def world_goal(planner, index=-1):
@@ -168,6 +168,9 @@ def terrain_grid():
 
 def make_rh(planner=None, **config):
     ticks = iter(range(10 ** 9))  # a latency clock stepping 1 ms a call: deterministic leads
+    # The stand-in's poses are level: on a slope their belly would be in the hill, so the
+    # clearance gate is off unless a test turns it on (on level ground, where they are true).
+    config.setdefault('min_body_clearance_m', 0.0)
     return RecedingHorizonPlanner(planner or KinematicPlanner(), VEHICLE,
                                   RecedingHorizonConfig(**config),
                                   clock=lambda: 1e-3 * next(ticks))

@@ -318,13 +318,15 @@ def build_parser() -> argparse.ArgumentParser:
                                           'plan-fidelity on the rough kinds; terrains '
                                           '(pictures); imu-attitude (roll/pitch from a raw '
                                           'IMU while driving); drops (pits, trenches, '
-                                          'drop-offs driven at); JSON and PNGs')
+                                          'drop-offs driven at); clearance (belly clearance '
+                                          "against PyBullet's chassis contact); JSON and "
+                                          'PNGs')
     p.add_argument('name', choices=('pose', 'stability', 'cem', 'closed-loop', 'terrains',
                                     'pose-rough', 'plan-fidelity', 'imu-attitude',
-                                    'drops'))
+                                    'drops', 'clearance'))
     p.add_argument('--out', default='results/experiments', metavar='DIR')
     p.add_argument('--samples', type=int, default=50,
-                   help='pose, pose-rough: settled poses per terrain')
+                   help='pose, pose-rough, clearance: settled poses per terrain')
     p.add_argument('--pairs', type=int, default=None,
                    help='stability/cem/plan-fidelity: pairs per terrain (4); closed-loop: '
                         'courses of 10-28 m (24); drops: hazards (21)')

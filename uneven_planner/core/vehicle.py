@@ -17,6 +17,9 @@ class Vehicle:
     """Rigid four-wheeled vehicle; lengths in metres, in the ``base_link`` frame.
 
     ``base_link`` is the pose the predictor reports (REP-105): x forward, y left, z up.
+    The chassis is the URDF's collision box: its underside spans +-``chassis_half_length``
+    by +-``chassis_half_width``, ``chassis_floor`` below base_link (0.136 m above level
+    ground).
     """
 
     half_length: float = 0.256
@@ -26,10 +29,14 @@ class Vehicle:
     base_link_height: float = 0.14493
     mass: float = 44.0
     com: tuple[float, float, float] = (-0.067, 0.0, 0.08307)
+    chassis_half_length: float = 0.5037
+    chassis_half_width: float = 0.28545
+    chassis_floor: float = 0.00877
 
     def __post_init__(self) -> None:
         """Reject geometry that cannot describe a vehicle."""
-        for name in ('half_length', 'half_width', 'wheel_radius', 'mass'):
+        for name in ('half_length', 'half_width', 'wheel_radius', 'mass', 'chassis_half_length',
+                     'chassis_half_width'):
             value = getattr(self, name)
             if not np.isfinite(value) or value <= 0.0:
                 raise ValueError(f'vehicle.{name} must be a positive number, got {value!r}')

@@ -58,6 +58,11 @@ def run_experiment(name: str, out_dir: str, samples: int = 50, pairs: Optional[i
         payload, table = run_imu_attitude(out_dir, seed)
         _save(out_dir, 'imu_attitude.json', payload)
         return table
+    if name == 'clearance':
+        from uneven_planner.experiments.clearance import run_clearance
+        payload, table = run_clearance(out_dir, samples, seed)
+        _save(out_dir, 'clearance.json', payload)
+        return table
     if name == 'terrains':
         from uneven_planner.experiments.terrain_figures import plot_kinds
         return 'wrote ' + ', '.join(plot_kinds(out_dir, seed))

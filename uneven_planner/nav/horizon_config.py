@@ -56,6 +56,9 @@ class RecedingHorizonConfig:
         view_max_range: farthest such range (where 1 m of range still holds a ring).
         view_sweep: a cell whose range in view varied this much has been crossed by the
             rings; with no return in it, it is hidden.
+        min_body_clearance_m: the chassis' underside at every predicted pose of a plan (the
+            checked part) stands at least this high above the ground: the terrain model or
+            the map's highest point in each cell, whichever is higher (0: not checked).
         hidden_drop_m: hidden cells are a drop where observed points within
             ``hidden_drop_radius`` lie this far below the terrain model.
         hidden_drop_radius: how far from hidden cells that evidence counts.
@@ -113,6 +116,7 @@ class RecedingHorizonConfig:
     safety_horizon_s: float = 10.0
     max_misfit_m: float = 0.15
     max_attitude_deg: float = 30.0
+    min_body_clearance_m: float = 0.05
     hidden_drop_check: bool = True
     view_cell: float = 0.2
     view_min_range: float = 2.6
@@ -155,7 +159,8 @@ class RecedingHorizonConfig:
             if not 0.0 <= getattr(self, name) <= 1.0:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)!r}')
         for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel',
-                     'nominal_speed', 'view_min_range', 'hidden_drop_clearance'):
+                     'nominal_speed', 'view_min_range', 'hidden_drop_clearance',
+                     'min_body_clearance_m'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {value!r}')

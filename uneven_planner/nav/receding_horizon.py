@@ -64,6 +64,7 @@ from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.body_clearance import check_body_clearance, GroundTops
 from uneven_planner.nav.braking import Brake, braking_margins
 from uneven_planner.nav.coverage import CoverageGrid, model_residual
 from uneven_planner.nav.cycle_report import CycleReport
@@ -526,11 +527,15 @@ class RecedingHorizonPlanner:
     def _ground(self, snap: dict) -> tuple[FourierTerrain, float, Optional[HiddenDrops]]:
         """Fit the patch, measure the misfit and find the hidden drops (dilated by the slack).
 
+        Keeps the fit and the map's highest point per cell in ``snap`` for the clearance gate.
+
         Raises:
             ValueError: the terrain fit failed.
         """
         cfg = self.config
         terrain, fit_time = self._fit(snap['robot'])
+        snap['terrain'] = terrain
+        snap['tops'] = GroundTops(snap['points'], cfg.map_cell_size)
         sample = _spread(snap['points'], _MISFIT_POINTS)
         residual = model_residual(terrain, sample)
         snap['coverage'].add_misfit(sample, np.abs(residual))
@@ -552,8 +557,9 @@ class RecedingHorizonPlanner:
 
         Margins, residual and attitude over ``mask`` (``nav.gates.check_result``), the margin
         under braking, the misfit around its path (footprint dilated by the tracking error),
-        no hidden drop along all of it, and no wheel on hidden ground over ``seen`` (for a
-        back-off also none on unobserved ground).
+        the chassis' clearance over ``mask`` (``nav.body_clearance``), no hidden drop along
+        all of it, and no wheel on hidden ground over ``seen`` (for a back-off also none on
+        unobserved ground).
         """
         cfg = self.config
         status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
@@ -565,6 +571,10 @@ class RecedingHorizonPlanner:
         if status is None:
             status = check_misfit(self._misfit(snap['coverage'], pos[mask], snap['slack']),
                                   cfg.max_misfit_m, what)
+        if status is None:
+            status = check_body_clearance(snap['terrain'], snap['tops'], pos,
+                                          np.asarray(result.yaw), result.poses, mask,
+                                          cfg.min_body_clearance_m, self.vehicle, what)
         if status is None:
             status = self._hidden_drop(drops, pos, what)
         if status is None:
@@ -619,6 +629,9 @@ class RecedingHorizonPlanner:
                                  reference.vel, reference.acc, ahead, what)
                 or check_misfit(self._misfit(snap['coverage'], reference.pos[ahead],
                                              snap['slack']), cfg.max_misfit_m, what)
+                or check_body_clearance(terrain, snap['tops'], reference.pos, reference.yaw,
+                                        evaluation.pose, ahead, cfg.min_body_clearance_m,
+                                        self.vehicle, what)
                 or self._hidden_drop(drops, reference.pos[rest], what)
                 or self._unseen(snap, reference.pos[soon], reference.yaw[soon], what,
                                 backing=reference.backing))

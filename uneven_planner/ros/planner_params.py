@@ -102,6 +102,9 @@ RECEDING_DESCRIPTIONS = {
                       'latency), s', 0.0, 10.0, True),
     'max_attitude_deg': ('largest predicted roll or pitch accepted ahead, deg', 1.0, 90.0,
                          True),
+    'min_body_clearance_m': ("least height of the chassis' underside above the ground (the "
+                             "model or the map's highest point) along a plan, m; 0: off", 0.0,
+                             0.5, True),
     'max_misfit_m': ('largest terrain-model misfit to the observed ground around a plan or '
                      'a goal, m', 0.001, 10.0, True),
     'hidden_drop_check': ('refuse plans whose footprint meets a hidden drop (ground in the '
@@ -169,6 +172,9 @@ VEHICLE_DESCRIPTIONS = {
     'base_link_height': 'base_link above the contact plane at rest, m',
     'mass': 'vehicle mass, kg',
     'com': 'centre of mass in base_link [x, y, z], m',
+    'chassis_half_length': 'the chassis underside spans x = +-chassis_half_length, m',
+    'chassis_half_width': 'the chassis underside spans y = +-chassis_half_width, m',
+    'chassis_floor': 'the chassis underside lies this far below base_link, m',
 }
 
 PLANNER_DESCRIPTIONS = {
