@@ -9,7 +9,7 @@ import pytest
 from uneven_planner.core.clearance import body_clearance, underside_points, underside_world
 from uneven_planner.core.terrain_fit import fit_terrain
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.nav.body_clearance import check_body_clearance, GroundTops
+from uneven_planner.nav.body_clearance import check_body_clearance
 
 VEHICLE = Vehicle()
 FLOOR = VEHICLE.base_link_height - VEHICLE.chassis_floor  # 0.136 m over level ground
@@ -45,11 +45,19 @@ def test_a_pitched_body_lowers_one_end_by_its_reach(pitch_deg, yaw):
     assert np.ptp(along) == pytest.approx(2 * 0.5037 * math.cos(pitch), abs=1e-9)
 
 
-def _flat_fit():
+def _fit(points):
+    return fit_terrain(points, center=(0.0, 0.0), radius=3.5)
+
+
+def _ground(rock=None):
+    """Level ground on 0.1 m cells, with a rock (x, y, height) 0.3 m across if given."""
     xs = np.arange(-4.0, 4.01, 0.1)
     gx, gy = np.meshgrid(xs, xs)
     points = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
-    return fit_terrain(points, center=(0.0, 0.0), radius=3.5), points
+    if rock is not None:
+        near = np.hypot(points[:, 0] - rock[0], points[:, 1] - rock[1]) < 0.15
+        points[near, 2] = rock[2]
+    return points
 
 
 def _poses(n):
@@ -57,31 +65,21 @@ def _poses(n):
                            pitch=np.zeros(n))
 
 
-def test_a_boulder_the_fit_smooths_away_refuses_the_plan_from_the_map_alone():
-    terrain, points = _flat_fit()
+def test_a_rock_under_the_belly_in_the_fit_refuses_the_plan():
     pos = np.column_stack([np.linspace(-2.0, 2.0, 41), np.zeros(41)])
     yaw, mask = np.zeros(41), np.ones(41, dtype=bool)
-    tops = GroundTops(points, 0.1)
-    assert check_body_clearance(terrain, tops, pos, yaw, _poses(41), mask, 0.04, VEHICLE,
+    assert check_body_clearance(_fit(_ground()), pos, yaw, _poses(41), mask, 0.05, VEHICLE,
                                 'ahead') is None
-    # A 0.25 m boulder between the wheel tracks at x = 1.5: in the map, not in the fit.
-    rock = np.array([[1.5, 0.0, 0.25], [1.55, 0.05, 0.2]])
-    status = check_body_clearance(terrain, GroundTops(np.vstack([points, rock]), 0.1), pos,
-                                  yaw, _poses(41), mask, 0.04, VEHICLE, 'ahead')
-    assert status.reason == 'unsafe' and 'chassis would clear the ground by -' in status.message
+    # A 0.25 m rock between the wheel tracks at x = 1.5, which the residual fit follows.
+    rocky = _fit(_ground((1.5, 0.0, 0.25)))
+    status = check_body_clearance(rocky, pos, yaw, _poses(41), mask, 0.05, VEHICLE, 'ahead')
+    assert status.reason == 'unsafe' and 'chassis would clear the ground by' in status.message
     # Only the checked samples count; a limit of 0 turns the gate off.
     before = pos[:, 0] < 0.5
-    assert check_body_clearance(terrain, GroundTops(np.vstack([points, rock]), 0.1), pos, yaw,
-                                _poses(41), before, 0.04, VEHICLE, 'ahead') is None
-    assert check_body_clearance(terrain, GroundTops(np.vstack([points, rock]), 0.1), pos, yaw,
-                                _poses(41), mask, 0.0, VEHICLE, 'ahead') is None
-
-
-def test_ground_tops_keep_the_highest_point_per_cell_and_know_nothing_elsewhere():
-    tops = GroundTops(np.array([[0.01, 0.01, 0.1], [0.05, 0.08, 0.3], [1.0, 1.0, -0.2]]), 0.1)
-    got = tops.at(np.array([[0.02, 0.02], [1.01, 1.01], [0.5, 0.5], [9.0, 9.0]]))
-    assert got[0] == 0.3 and got[1] == -0.2 and np.isnan(got[2:]).all()
-    assert np.isnan(GroundTops(np.zeros((0, 3))).at(np.zeros((2, 2)))).all()
+    assert check_body_clearance(rocky, pos, yaw, _poses(41), before, 0.05, VEHICLE,
+                                'ahead') is None
+    assert check_body_clearance(rocky, pos, yaw, _poses(41), mask, 0.0, VEHICLE,
+                                'ahead') is None
 
 
 def test_the_validation_table_bins_predicted_clearance_by_contact():

@@ -365,10 +365,11 @@ def test_no_wheel_goes_onto_hidden_ground_within_the_observed_horizon():
     assert not report.planned and 'never hit' in report.status.message, report.status
 
 
-@pytest.mark.parametrize('rock', [(1.5, 0.0, 0.12), (2.2, 0.1, 0.11)])
+@pytest.mark.parametrize('rock', [(1.5, 0.0, 0.14), (2.2, 0.1, 0.13)])
 def test_a_plan_over_a_rock_under_the_belly_is_refused(rock):
     # Level ground (where the double's level poses are exact) with a rock between the wheel
-    # tracks: below the misfit limit, above what the 0.136 m belly clears with 4 cm to spare.
+    # tracks, in the fit: below the misfit limit, above what the 0.136 m belly clears with
+    # 5 cm to spare.
     xs = np.arange(-12.0, 12.0, 0.1) + 0.05
     gx, gy = np.meshgrid(xs, xs)
     cloud = np.column_stack([gx.ravel(), gy.ravel(), np.zeros(gx.size)])
@@ -377,7 +378,7 @@ def test_a_plan_over_a_rock_under_the_belly_is_refused(rock):
     rocky = cloud.copy()
     rocky[near, 2] = top
     for points, refused in ((cloud, False), (rocky, True)):
-        rh = make_rh(min_body_clearance_m=0.04)
+        rh = make_rh(min_body_clearance_m=0.05)
         rh.on_odom(State(0.0, 0.0), 1.0)
         rh.on_cloud(points, 1.0)
         rh.set_goal((4.0, 0.0), 1.0)

@@ -1,9 +1,11 @@
 """The body-clearance gate: the chassis' underside clears the ground along a motion.
 
-The ground under the underside is the higher of the terrain model (the fit the pose was
-predicted on) and the highest map point of each ``cell`` m cell there: the fit smooths a
-boulder or a pothole's far lip away, the map keeps it. Where the map has no point the model
-alone counts. ``core.clearance`` holds the geometry.
+The ground under the underside is the terrain model, the fit the pose was predicted on.
+Not also the map's highest point per cell: a gate that took it stopped the robot on the
+campaign's rocks and gully courses (2026-12-20, c7405d1: predicted clearances of -5 to 5 cm
+where a85a853 had driven through with no chassis contact); the map's cells carry the LiDAR's
+2 cm of range noise, and under the belly lie ~80 of them. What the fit smooths away (a
+boulder, a pothole's far lip) the misfit check stops. ``core.clearance`` holds the geometry.
 """
 
 from __future__ import annotations
@@ -16,39 +18,8 @@ from uneven_planner.core.clearance import body_clearance
 from uneven_planner.core.terrain import FourierTerrain, height
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.gates import Status
-from uneven_planner.nav.occlusion import grid_index
 
 _BLOCK = 2048  # model heights are looked up in blocks of this many points
-
-
-class GroundTops:
-    """The highest of the (M, 3) map points in each ``cell`` m cell of the odom grid."""
-
-    def __init__(self, points: np.ndarray, cell: float = 0.1) -> None:
-        """Bin the points; an empty cloud gives a grid that knows no ground."""
-        points = np.asarray(points, dtype=float).reshape(-1, 3)
-        self.cell = float(cell)
-        if len(points) == 0:
-            self.origin, self.tops = np.zeros(2, np.int64), np.full((0, 0), np.nan)
-            return
-        lo = np.floor(points[:, :2].min(axis=0) / self.cell).astype(np.int64)
-        hi = np.floor(points[:, :2].max(axis=0) / self.cell).astype(np.int64)
-        size = int((hi - lo).max()) + 1
-        self.origin = lo
-        self.tops = np.full((size, size), -np.inf)
-        ij, _ = grid_index(points, self.cell, lo, size)
-        np.maximum.at(self.tops, (ij[:, 0], ij[:, 1]), points[:, 2])
-        self.tops[np.isneginf(self.tops)] = np.nan
-
-    def at(self, xy: np.ndarray) -> np.ndarray:
-        """Return the highest map point of each (M, 2+) point's cell (NaN: none there)."""
-        xy = np.asarray(xy, dtype=float)
-        out = np.full(len(xy), np.nan)
-        if self.tops.size == 0:
-            return out
-        ij, inside = grid_index(xy, self.cell, self.origin, self.tops.shape[0])
-        out[inside] = self.tops[ij[inside, 0], ij[inside, 1]]
-        return out
 
 
 def model_heights(terrain: FourierTerrain, xy: np.ndarray) -> np.ndarray:
@@ -69,9 +40,9 @@ def model_heights(terrain: FourierTerrain, xy: np.ndarray) -> np.ndarray:
     return out
 
 
-def check_body_clearance(terrain: FourierTerrain, tops: GroundTops, pos: np.ndarray,
-                         yaw: np.ndarray, poses: Any, mask: np.ndarray, limit_m: float,
-                         vehicle: Vehicle, what: str) -> Optional[Status]:
+def check_body_clearance(terrain: FourierTerrain, pos: np.ndarray, yaw: np.ndarray,
+                         poses: Any, mask: np.ndarray, limit_m: float, vehicle: Vehicle,
+                         what: str) -> Optional[Status]:
     """Return 'unsafe' where the underside comes within ``limit_m`` of the ground, or None.
 
     ``poses`` holds the predicted z, roll and pitch of base_link at the (N, 2) positions
@@ -81,13 +52,10 @@ def check_body_clearance(terrain: FourierTerrain, tops: GroundTops, pos: np.ndar
     if limit_m <= 0.0 or not mask.any():
         return None
     pos = np.asarray(pos, dtype=float)[mask]
-
-    def ground(xy: np.ndarray) -> np.ndarray:
-        return np.fmax(model_heights(terrain, xy), tops.at(xy))
-
     gap = body_clearance(pos[:, 0], pos[:, 1], np.asarray(yaw, dtype=float)[mask],
                          *(np.asarray(getattr(poses, k), dtype=float)[mask]
-                           for k in ('z', 'roll', 'pitch')), ground, vehicle)
+                           for k in ('z', 'roll', 'pitch')),
+                         lambda xy: model_heights(terrain, xy), vehicle)
     worst = int(np.argmin(gap))
     if gap[worst] >= limit_m:
         return None

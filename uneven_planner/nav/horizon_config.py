@@ -57,8 +57,8 @@ class RecedingHorizonConfig:
         view_sweep: a cell whose range in view varied this much has been crossed by the
             rings; with no return in it, it is hidden.
         min_body_clearance_m: the chassis' underside at every predicted pose of a plan (the
-            checked part) stands at least this high above the ground: the terrain model or
-            the map's highest point in each cell, whichever is higher (0: not checked).
+            checked part) stands at least this high above the terrain model (0: not
+            checked).
         hidden_drop_m: hidden cells are a drop where observed points within
             ``hidden_drop_radius`` lie this far below the terrain model.
         hidden_drop_radius: how far from hidden cells that evidence counts.

@@ -64,7 +64,7 @@ from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.nav.body_clearance import check_body_clearance, GroundTops
+from uneven_planner.nav.body_clearance import check_body_clearance
 from uneven_planner.nav.braking import Brake, braking_margins
 from uneven_planner.nav.coverage import CoverageGrid, model_residual
 from uneven_planner.nav.cycle_report import CycleReport
@@ -527,7 +527,7 @@ class RecedingHorizonPlanner:
     def _ground(self, snap: dict) -> tuple[FourierTerrain, float, Optional[HiddenDrops]]:
         """Fit the patch, measure the misfit and find the hidden drops (dilated by the slack).
 
-        Keeps the fit and the map's highest point per cell in ``snap`` for the clearance gate.
+        Keeps the fit in ``snap`` for the clearance gate.
 
         Raises:
             ValueError: the terrain fit failed.
@@ -535,7 +535,6 @@ class RecedingHorizonPlanner:
         cfg = self.config
         terrain, fit_time = self._fit(snap['robot'])
         snap['terrain'] = terrain
-        snap['tops'] = GroundTops(snap['points'], cfg.map_cell_size)
         sample = _spread(snap['points'], _MISFIT_POINTS)
         residual = model_residual(terrain, sample)
         snap['coverage'].add_misfit(sample, np.abs(residual))
@@ -572,9 +571,9 @@ class RecedingHorizonPlanner:
             status = check_misfit(self._misfit(snap['coverage'], pos[mask], snap['slack']),
                                   cfg.max_misfit_m, what)
         if status is None:
-            status = check_body_clearance(snap['terrain'], snap['tops'], pos,
-                                          np.asarray(result.yaw), result.poses, mask,
-                                          cfg.min_body_clearance_m, self.vehicle, what)
+            status = check_body_clearance(snap['terrain'], pos, np.asarray(result.yaw),
+                                          result.poses, mask, cfg.min_body_clearance_m,
+                                          self.vehicle, what)
         if status is None:
             status = self._hidden_drop(drops, pos, what)
         if status is None:
@@ -629,7 +628,7 @@ class RecedingHorizonPlanner:
                                  reference.vel, reference.acc, ahead, what)
                 or check_misfit(self._misfit(snap['coverage'], reference.pos[ahead],
                                              snap['slack']), cfg.max_misfit_m, what)
-                or check_body_clearance(terrain, snap['tops'], reference.pos, reference.yaw,
+                or check_body_clearance(terrain, reference.pos, reference.yaw,
                                         evaluation.pose, ahead, cfg.min_body_clearance_m,
                                         self.vehicle, what)
                 or self._hidden_drop(drops, reference.pos[rest], what)

@@ -102,9 +102,8 @@ RECEDING_DESCRIPTIONS = {
                       'latency), s', 0.0, 10.0, True),
     'max_attitude_deg': ('largest predicted roll or pitch accepted ahead, deg', 1.0, 90.0,
                          True),
-    'min_body_clearance_m': ("least height of the chassis' underside above the ground (the "
-                             "model or the map's highest point) along a plan, m; 0: off", 0.0,
-                             0.5, True),
+    'min_body_clearance_m': ("least height of the chassis' underside above the terrain model "
+                             'along a plan, m; 0: off', 0.0, 0.5, True),
     'max_misfit_m': ('largest terrain-model misfit to the observed ground around a plan or '
                      'a goal, m', 0.001, 10.0, True),
     'hidden_drop_check': ('refuse plans whose footprint meets a hidden drop (ground in the '
