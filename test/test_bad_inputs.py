@@ -1,6 +1,6 @@
 """planner_node against bad inputs, one at a time, over real topics; writes docs/bad_inputs.md.
 
-One node (module fixture) drives a kinematic robot (uneven_planner.soak.PlannerHarness: valid
+One node (module fixture) drives a kinematic robot (uneven_planner.tools.soak.PlannerHarness: valid
 odometry at 50 Hz, valid odom-frame clouds of a generated terrain at 5 Hz) towards a goal 20 m
 away. Each test publishes one kind of bad input and records what the node did: is it alive,
 does cmd_vel keep coming (and finite), what its diagnostics counters and status said, what it
@@ -20,7 +20,7 @@ import pytest
 from sensor_msgs.msg import PointField
 
 from uneven_planner.sim.terrains import make_terrain
-from uneven_planner.soak import PlannerHarness, PlannerProcess
+from uneven_planner.tools.soak import PlannerHarness, PlannerProcess
 
 ROOT = Path(__file__).resolve().parents[1]
 TABLE = ROOT / 'docs' / 'bad_inputs.md'

@@ -2,7 +2,7 @@
 
 import math
 
-from uneven_planner.bench import bench_sensing
+from uneven_planner.tools.bench import bench_sensing
 
 
 def test_bench_sensing_measures_every_per_scan_step():

@@ -14,7 +14,7 @@ import pytest
 
 from uneven_planner.core.terrain_file import save_terrain
 from uneven_planner.sim.terrains import make_terrain
-from uneven_planner.soak import PlannerProcess
+from uneven_planner.tools.soak import PlannerProcess
 
 READY_TIMEOUT_S = 300.0
 START = (-4.5, 0.0, 0.0)

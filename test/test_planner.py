@@ -10,7 +10,7 @@ from uneven_planner.core.planner import (goal_aligned_problem, plan_result_to_js
 from uneven_planner.core.planning_problem import patch_bounds, PlanningError, PlanningProblem
 from uneven_planner.core.pose import terrain_grid
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.plots import plot_plan
+from uneven_planner.experiments.plots import plot_plan
 from uneven_planner.sim.terrains import make_terrain
 
 VEHICLE = Vehicle()

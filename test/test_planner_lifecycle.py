@@ -2,7 +2,7 @@
 
 A child planner_node with ``autostart:=false`` and ``use_sim_time:=true`` is driven through
 lifecycle_msgs services only (get_state, change_state) while this process plays the robot
-(uneven_planner.soak.PlannerHarness) and publishes ``/clock``: odometry stamped on another
+(uneven_planner.tools.soak.PlannerHarness) and publishes ``/clock``: odometry stamped on another
 clock is reported with what to set, the sim clock jumps back and a cloud comes from the
 future (the map is cleared, the robot drives on), deactivation commands zero once and then
 nothing, and shutdown ends the process. Two more tests run the node in this process: a goal
@@ -19,7 +19,7 @@ import pytest
 from rosgraph_msgs.msg import Clock
 
 from uneven_planner.sim.terrains import make_terrain
-from uneven_planner.soak import PlannerHarness, PlannerProcess
+from uneven_planner.tools.soak import PlannerHarness, PlannerProcess
 
 READY_TIMEOUT_S = 300.0  # a cold start compiles every JAX function
 START = (-4.0, -1.0, 0.3)

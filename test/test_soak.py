@@ -1,11 +1,12 @@
-"""uneven_planner.soak: a short soak of a real planner_node child reports sane figures."""
+"""uneven_planner.tools.soak: a short soak of a real planner_node child reports sane figures."""
 
 import math
 import os
 
 import pytest
 
-from uneven_planner.soak import main, run_soak
+from uneven_planner.cli import main
+from uneven_planner.tools.soak import run_soak
 
 
 @pytest.mark.slow
@@ -26,7 +27,7 @@ def test_short_soak_reports_memory_latency_and_rate(tmp_path):
 
 
 def test_bad_arguments_exit_2(capsys):
-    assert main(['--duration', '0']) == 2
+    assert main(['soak', '--duration', '0']) == 2
     err = capsys.readouterr().err
     assert err.startswith('uneven-planner: error: ') and '--duration' in err
     assert len(err.strip().splitlines()) == 1

@@ -77,7 +77,7 @@ def _cmd_make_terrain(args: argparse.Namespace) -> None:
 
 
 def _cmd_predict_pose(args: argparse.Namespace) -> None:
-    from uneven_planner.pose_io import predict_pose_file
+    from uneven_planner.tools.pose_io import predict_pose_file
     result = predict_pose_file(args.terrain, args.poses, center=args.center, model=args.model)
     write_json(args.out, result)
     print(f'wrote {args.out}: {len(result["poses"])} poses')
@@ -144,7 +144,7 @@ def _cmd_plan(args: argparse.Namespace) -> None:
                     'center': list(query.center), 'config': _jsonable(config)})
     write_json(args.out, payload)
     if args.plot:
-        from uneven_planner.plots import plot_plan
+        from uneven_planner.experiments.plots import plot_plan
         plot_plan(result, grid, args.plot, terrain=terrain, center=query.center)
     print(f'wrote {args.out}: {config.method}, min tip-over angle '
           f'{result.min_tipover_angle_deg:.1f} deg, {result.iterations} iterations, '
@@ -157,7 +157,7 @@ def _jsonable(config) -> dict:
 
 
 def _cmd_bench(args: argparse.Namespace) -> None:
-    from uneven_planner.bench import run_bench
+    from uneven_planner.tools.bench import run_bench
     if args.repeats < 1:
         raise UserError(f'--repeats must be at least 1, got {args.repeats}')
     result = run_bench(repeats=args.repeats, plan_repeats=max(1, args.repeats // 4))
@@ -184,7 +184,7 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
 
 
 def _cmd_soak(args: argparse.Namespace) -> None:
-    from uneven_planner.soak import run_soak
+    from uneven_planner.tools.soak import run_soak
     if not (args.duration > 0 and args.points > 0 and args.rate > 0):
         raise UserError('--duration, --points and --rate must be positive')
     report = run_soak(args.duration, args.points, args.rate, log_path=args.log)
@@ -209,7 +209,7 @@ def _run_sim(terrain: str, start, goal, timeout: float, use_stability: bool, out
     write_json(out, report)
     if plot:
         from uneven_planner.core.terrain_file import load_terrain
-        from uneven_planner.plots import plot_sim_report
+        from uneven_planner.experiments.plots import plot_sim_report
         from uneven_planner.sim.terrains import default_terrain_path
         plot_sim_report(report, load_terrain(terrain or default_terrain_path()), plot)
     lat = report['replan_latency_ms']

@@ -399,7 +399,7 @@ def write_results(out_dir: str, rows: list[dict], command: str = '') -> dict:
 
 def plot_margins(rows: list[dict], path: str) -> None:
     """Box plot of the worst-case tip-over margin of every run, one box per variant."""
-    from uneven_planner.plots import _pyplot
+    from uneven_planner.experiments.plots import _pyplot
     plt = _pyplot()
     labels = labels_of(rows)
     values = [[r['min_tipover_angle_deg'] for r in rows
@@ -420,7 +420,7 @@ def plot_margins(rows: list[dict], path: str) -> None:
 
 def plot_kind(out_dir: str, rows: list[dict], path: str) -> None:
     """One course, every variant: executed paths over the terrain, margins along the runs."""
-    from uneven_planner.plots import _pyplot, draw_terrain
+    from uneven_planner.experiments.plots import _pyplot, draw_terrain
     plt = _pyplot()
     reports = {}
     for r in rows:
@@ -462,7 +462,7 @@ def plot_kind(out_dir: str, rows: list[dict], path: str) -> None:
 
 def plot_course(report: dict, terrain_path: str, path: str) -> None:
     """Write a course's picture: plans over the terrain, then speed and margin along the run."""
-    from uneven_planner.plots import _pyplot, draw_margin, draw_run
+    from uneven_planner.experiments.plots import _pyplot, draw_margin, draw_run
     plt = _pyplot()
     grid = load_terrain(terrain_path)
     ex = report['executed']

@@ -88,7 +88,7 @@ def _pose(out_dir: str, samples: int, seed: int) -> str:
 def _planning(name: str, out_dir: str, pairs: int, seed: int) -> str:
     from uneven_planner.experiments.planning import (cem_variants, default_queries,
                                                      run_variants, stability_variants)
-    from uneven_planner.plots import plot_plans, plot_variant_summary
+    from uneven_planner.experiments.plots import plot_plans, plot_variant_summary
     grids = {kind: make_terrain(kind, seed) for kind in PLAN_TERRAINS}
     queries = {kind: default_queries(grid, pairs, seed) for kind, grid in grids.items()}
     base = PlannerConfig()

@@ -12,7 +12,7 @@ import os
 import numpy as np
 
 from uneven_planner.core.terrain_file import TerrainGrid
-from uneven_planner.plots import draw_terrain
+from uneven_planner.experiments.plots import draw_terrain
 from uneven_planner.sim.terrains import make_terrain, max_slope_deg, ROUGH_KINDS
 
 CLOSE_UP = 3.0  # metres, half side of the close-up

@@ -391,13 +391,3 @@ def run_soak(duration_s: float = 60.0, points: int = 100_000, rate_hz: float = 1
         else:
             os.environ['ROS_DOMAIN_ID'] = previous
         print(json.dumps(report, indent=2))
-
-
-def main(argv: Optional[list[str]] = None) -> int:
-    """``python -m uneven_planner.soak [options]`` is ``uneven-planner soak [options]``."""
-    from uneven_planner.cli import main as cli_main
-    return cli_main(['soak'] + list(sys.argv[1:] if argv is None else argv))
-
-
-if __name__ == '__main__':
-    sys.exit(main())
