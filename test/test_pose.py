@@ -7,6 +7,7 @@ import pytest
 
 from uneven_planner.core import pose as pose_model
 from uneven_planner.core.patch import fit_patch
+from uneven_planner.core.pose import forms, grid as pose_grid, solver
 from uneven_planner.core.terrain import FourierTerrain, height_and_gradient
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.sim.terrains import make_terrain
@@ -86,13 +87,13 @@ def test_grid_derivatives_are_the_interpolants_exact_partials(rough):
     args = (grid.table, grid.origin, grid.resolution)
 
     def z(px, py):
-        return pose_model._grid_eval(*args, px, py, 0)[0]
+        return pose_grid._grid_eval(*args, px, py, 0)[0]
 
     # Plain autodiff through the polynomial (the cell index has no derivative) ...
     dz = [jax.grad(z, argnums=k) for k in (0, 1)]
     d2z = [[jax.grad(dz[i], argnums=k) for k in (0, 1)] for i in (0, 1)]
     want = [z, dz[0], dz[1], d2z[0][0], d2z[0][1], d2z[1][1]]
-    got = pose_model._grid_eval(*args, x, y, 2)
+    got = pose_grid._grid_eval(*args, x, y, 2)
     for g, w in zip(got, want):
         np.testing.assert_allclose(g, jax.vmap(w)(x, y), rtol=1e-9, atol=1e-9)
     # ... is what the custom JVP of surface gives, in forward and reverse mode, to any order.
@@ -184,12 +185,12 @@ def test_twisted_ground_has_a_residual_and_three_wheel_contact():
     @jax.jit
     def com_height(wheel):
         mask = 1.0 - jax.nn.one_hot(wheel, 4)
-        theta = (terrain, pose_model._geometry(VEHICLE, jnp.float64), 0.0, 0.0, 0.0)
+        theta = (terrain, forms._geometry(VEHICLE, jnp.float64), 0.0, 0.0, 0.0)
 
         def step(v):
-            return pose_model._gn_step(pose_model._wheel_gaps, v, theta, mask)
+            return solver._gn_step(forms._wheel_gaps, v, theta, mask)
 
-        u, _ = pose_model._iterate(step, pose_model._flat_start(theta), 8)
+        u, _ = solver._iterate(step, solver._flat_start(theta), 8)
         return u[0] + pose_model.rotation(0.0, u[1], u[2])[2] @ jnp.asarray(VEHICLE.com)
 
     assert float(com_height(lifted)) < float(com_height(other))
@@ -293,12 +294,12 @@ def test_float32_changes_the_pose_by_less_than_003_mm_and_deg(hazard):
 
 def test_one_wheel_contact_refinement_is_enough(hazard):
     grid = hazard
-    geometry = pose_model._geometry(VEHICLE, jnp.float64)
+    geometry = forms._geometry(VEHICLE, jnp.float64)
     x, y, yaw = poses_on_ring(K, 6.0, seed=8)
     p = pose_model.predict_poses(grid, VEHICLE, x, y, yaw, model='wheel3')
 
     def gaps(refinements):
-        return jax.vmap(lambda *a: pose_model._wheel_contact(
+        return jax.vmap(lambda *a: forms._wheel_contact(
             a[3:], (grid, geometry) + a[:3], refinements)[0])(x, y, yaw, p.z, p.roll, p.pitch)
 
     assert float(jnp.max(jnp.abs(gaps(1) - gaps(4)))) < 1e-6

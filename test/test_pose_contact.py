@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from uneven_planner.core import pose as pose_model
+from uneven_planner.core.pose import forms, one_sided, solver
 from uneven_planner.core.stability import com_world, stability_cost, tipover_angles
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.vehicle import Vehicle
@@ -32,14 +33,14 @@ def grid():
 
 def exact_stances(grid, vehicle, x, y, yaw):
     """All four three-wheel stances by 12 Newton steps each: poses (4, 3) and CoM heights."""
-    geometry = pose_model._geometry(vehicle, jnp.float64)
+    geometry = forms._geometry(vehicle, jnp.float64)
     theta = (grid, geometry, x, y, yaw)
 
     def solve(mask):
-        u = pose_model._flat_start(theta)
-        q = pose_model._below_hubs(pose_model._hubs(u, theta), geometry.radius)
+        u = solver._flat_start(theta)
+        q = forms._below_hubs(forms._hubs(u, theta), geometry.radius)
         for _ in range(12):
-            u, q, _, _, _ = pose_model._disc_step(u, q, theta, mask)
+            u, q, _, _, _ = one_sided._disc_step(u, q, theta, mask)
         return jnp.stack(u)
 
     poses = jax.vmap(solve)(1.0 - jnp.eye(4))
