@@ -32,11 +32,12 @@ Files, one idea each (lower ones import none above them):
     ``elementwise``: the component-tuple algebra the solver's kernels are made of; ``rotation``.
     ``grid``: the terrain tabulated for speed (``terrain_grid``, ``TerrainGrid``, ``surface``).
     ``forms``: the NLS forms, the residuals of each model, and the vehicle geometry they use.
-    ``solver``: Gauss-Newton on the four-wheel least-squares forms, from a flat start.
+    ``solver``: ``Solver``, the solve as a small value (model, iterations, how it is
+        differentiated), ``MODELS``; Gauss-Newton on the least-squares forms.
     ``implicit``: the implicit gradients of a least-squares solution and of a stance.
     ``one_sided``: ``'wheel3'``, the three-wheel stances and their blend.
-    ``predict``: the entry points (``predict_pose``, ``predict_poses``, ``predict_attitude``),
-        ``Pose``, ``MODELS``.
+    ``predict``: the entry points (``predict_pose``, ``predict_poses``, ``predict_attitude``)
+        and their result, ``Pose``.
 
 This package exports the names the rest of the project uses; the underscore names are the
 package's own, shared between its files.
@@ -46,7 +47,8 @@ from uneven_planner.core.pose.elementwise import rotation
 from uneven_planner.core.pose.grid import (
     GRID_HALF_SIZE, GRID_RESOLUTION, surface, Terrain, terrain_grid, TerrainGrid)
 from uneven_planner.core.pose.predict import (
-    DEFAULT_MODEL, MODELS, Pose, predict_attitude, predict_pose, predict_poses)
+    Pose, predict_attitude, predict_pose, predict_poses)
+from uneven_planner.core.pose.solver import DEFAULT_MODEL, MODELS
 
 __all__ = [
     'DEFAULT_MODEL', 'GRID_HALF_SIZE', 'GRID_RESOLUTION', 'MODELS', 'Pose', 'predict_attitude',

@@ -1,7 +1,8 @@
-"""The pose predictor's entry points: the models, the ``Pose`` result, single and batched calls.
+"""The pose predictor's entry points: single and batched calls, and their ``Pose`` result.
 
-``_predict_one`` runs one model on one planar pose: its solver (``solver`` or ``one_sided``),
-the implicit gradients (``implicit``) and the reported residual, gaps and contacts (``forms``).
+``_predict_one`` runs a ``Solver`` on one planar pose: Gauss-Newton (``solver``) or the
+one-sided stances (``one_sided``), the implicit gradients (``implicit``) and the reported
+residual, gaps and contacts (``forms``).
 """
 
 from __future__ import annotations
@@ -20,13 +21,8 @@ from uneven_planner.core.pose.grid import surface, Terrain, TerrainGrid
 from uneven_planner.core.pose.implicit import _implicit
 from uneven_planner.core.pose.one_sided import _one_sided
 from uneven_planner.core.pose.solver import (
-    _flat_start, _gn_step, _iterate, _paper_step, _tolerance)
+    _flat_start, _gn_step, _iterate, _paper_step, _tolerance, make_solver, Solver)
 from uneven_planner.core.vehicle import Vehicle
-
-MODELS = ('paper', 'reduced', 'wheel', 'wheel3')
-# The best match to the PyBullet Husky in validate-pose (one-sided three-wheel contact).
-DEFAULT_MODEL = 'wheel3'
-DEFAULT_ITERATIONS = {'paper': 4, 'reduced': 4, 'wheel': 4, 'wheel3': 2}
 
 
 @jax.tree_util.register_dataclass
@@ -63,12 +59,13 @@ def _safe_norm(g: jax.Array) -> jax.Array:
     return jnp.where(positive, jnp.sqrt(jnp.where(positive, sq, 1.0)), 0.0)
 
 
-def _predict_one(model, iterations, unrolled, theta, warm):
+def _predict_one(solver: Solver, theta, warm):
     """Pose of one planar pose; theta = (terrain, geometry, x, y, yaw).
 
-    With ``unrolled`` the solver's iterations are differentiated instead of the optimality
-    condition (slower; a reference for the implicit gradients).
+    With ``solver.unrolled`` the solver's iterations are differentiated instead of the
+    optimality condition (slower; a reference for the implicit gradients).
     """
+    model, iterations, unrolled = solver.model, solver.iterations, solver.unrolled
     terrain, geometry = theta[:2]
     tol = _tolerance(geometry.radius.dtype)
     fixed = theta if unrolled else jax.lax.stop_gradient(theta)
@@ -133,14 +130,14 @@ def _warm_start(warm, dtype):
     return jnp.stack(jnp.broadcast_arrays(*[_as(w, dtype) for w in warm]), axis=-1)
 
 
-@functools.partial(jax.jit, static_argnames=('model', 'iterations', 'unrolled'))
-def _predict_single(terrain, geometry, x, y, yaw, warm, model, iterations, unrolled):
+@functools.partial(jax.jit, static_argnames=('solver',))
+def _predict_single(terrain, geometry, x, y, yaw, warm, solver):
     """Jitted single-pose prediction."""
-    return _predict_one(model, iterations, unrolled, (terrain, geometry, x, y, yaw), warm)
+    return _predict_one(solver, (terrain, geometry, x, y, yaw), warm)
 
 
-@functools.partial(jax.jit, static_argnames=('model', 'iterations', 'unrolled'))
-def _predict_batch(terrain, geometry, x, y, yaw, warm, model, iterations, unrolled):
+@functools.partial(jax.jit, static_argnames=('solver',))
+def _predict_batch(terrain, geometry, x, y, yaw, warm, solver):
     """Jitted prediction vmapped over the broadcast batch shape of x, y, yaw."""
     x, y, yaw = jnp.broadcast_arrays(x, y, yaw)
     shape = x.shape
@@ -149,20 +146,10 @@ def _predict_batch(terrain, geometry, x, y, yaw, warm, model, iterations, unroll
         warm = jnp.broadcast_to(warm, shape + (3,)).reshape(-1, 3)
 
     def one(xi, yi, yawi, wi):
-        return _predict_one(model, iterations, unrolled, (terrain, geometry, xi, yi, yawi), wi)
+        return _predict_one(solver, (terrain, geometry, xi, yi, yawi), wi)
 
     poses = jax.vmap(one, in_axes=(0, 0, 0, None if warm is None else 0))(*flat, warm)
     return jax.tree.map(lambda a: a.reshape(shape + a.shape[1:]), poses)
-
-
-def _check(model: str, iterations: Optional[int]) -> int:
-    """Validate the static options; returns the iteration count."""
-    if model not in MODELS:
-        raise ValueError(f'unknown pose model {model!r}; choose one of {", ".join(MODELS)}')
-    iterations = DEFAULT_ITERATIONS[model] if iterations is None else int(iterations)
-    if iterations < 1:
-        raise ValueError(f'iterations must be at least 1, got {iterations}')
-    return iterations
 
 
 def predict_pose(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array,
@@ -175,12 +162,11 @@ def predict_pose(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array,
     x, y, yaw, the terrain and through implicit gradients; ``unrolled`` differentiates the
     iterations instead (a slower reference).
     """
-    iterations = _check(model, iterations)
+    solver = make_solver(model, iterations, unrolled)
     dtype = _terrain_dtype(terrain)
     x, y, yaw = (_as(v, dtype) for v in (x, y, yaw))
     warm = _warm_start(warm, dtype)
-    return _predict_single(terrain, _geometry(vehicle, dtype), x, y, yaw, warm,
-                           model=model, iterations=iterations, unrolled=bool(unrolled))
+    return _predict_single(terrain, _geometry(vehicle, dtype), x, y, yaw, warm, solver=solver)
 
 
 def predict_attitude(terrain: Terrain, vehicle: Vehicle, x: float, y: float, yaw: float, *,
@@ -190,18 +176,17 @@ def predict_attitude(terrain: Terrain, vehicle: Vehicle, x: float, y: float, yaw
     For callers at a message rate (2-D odometry at 50 Hz): one jitted call and one copy to
     the host, where ``predict_pose``'s eager conversions and three scalar reads cost ~1 ms.
     """
-    iterations = _check(model, iterations)
+    solver = make_solver(model, iterations)
     dtype = _terrain_dtype(terrain)
     planar = np.array([x, y, yaw], dtype)
     return np.asarray(_attitude_single(terrain, _geometry(vehicle, dtype), planar,
-                                       model=model, iterations=iterations))
+                                       solver=solver))
 
 
-@functools.partial(jax.jit, static_argnames=('model', 'iterations'))
-def _attitude_single(terrain, geometry, planar, model, iterations):
+@functools.partial(jax.jit, static_argnames=('solver',))
+def _attitude_single(terrain, geometry, planar, solver):
     """Jitted (z, roll, pitch) of one planar pose (x, y, yaw)."""
-    pose = _predict_one(model, iterations, False,
-                        (terrain, geometry, planar[0], planar[1], planar[2]), None)
+    pose = _predict_one(solver, (terrain, geometry, planar[0], planar[1], planar[2]), None)
     return jnp.stack([pose.z, pose.roll, pose.pitch])
 
 
@@ -212,9 +197,8 @@ def predict_poses(terrain: Terrain, vehicle: Vehicle, x: jax.Array, y: jax.Array
 
     Options as for ``predict_pose``; one compilation per model, iteration count and shape.
     """
-    iterations = _check(model, iterations)
+    solver = make_solver(model, iterations, unrolled)
     dtype = _terrain_dtype(terrain)
     x, y, yaw = (_as(v, dtype) for v in (x, y, yaw))
     warm = _warm_start(warm, dtype)
-    return _predict_batch(terrain, _geometry(vehicle, dtype), x, y, yaw, warm,
-                          model=model, iterations=iterations, unrolled=bool(unrolled))
+    return _predict_batch(terrain, _geometry(vehicle, dtype), x, y, yaw, warm, solver=solver)

@@ -1,16 +1,21 @@
-"""The Gauss-Newton solver of the four-wheel least-squares forms, from a flat start.
+"""The pose solver: a small value (``Solver``) and Gauss-Newton on the least-squares forms.
+
+A ``Solver`` says how a pose is solved (which model, how many steps, whether the steps or the
+optimality condition are differentiated); it is hashable, so jit treats it as static, as
+optimistix treats its solvers. Its implicit differentiation is ``implicit``, beside it.
 
 From the flat start (z from the height under the centre, roll / pitch from the terrain normal
 there) Gauss-Newton reaches 1e-10 in 4 iterations on smooth hills; the defaults
-(``predict.DEFAULT_ITERATIONS``) leave margin, and a warm start from a neighbouring pose needs
-2-3. The iterations are not differentiated: ``implicit`` attaches the derivative of the
-solution.
+(``DEFAULT_ITERATIONS``) leave margin, and a warm start from a neighbouring pose needs
+2-3. Unless the ``Solver`` is ``unrolled`` the iterations are not differentiated:
+``implicit`` attaches the derivative of the solution.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import functools
-from typing import Any
+from typing import Any, Optional
 
 import jax
 import jax.numpy as jnp
@@ -18,6 +23,41 @@ import jax.numpy as jnp
 from uneven_planner.core.pose.elementwise import _columns, _solve3, _vdot, _wsum
 from uneven_planner.core.pose.forms import _world
 from uneven_planner.core.pose.grid import surface
+
+MODELS = ('paper', 'reduced', 'wheel', 'wheel3')
+# The best match to the PyBullet Husky in validate-pose (one-sided three-wheel contact).
+DEFAULT_MODEL = 'wheel3'
+DEFAULT_ITERATIONS = {'paper': 4, 'reduced': 4, 'wheel': 4, 'wheel3': 2}
+
+
+@dataclass(frozen=True)
+class Solver:
+    """How one pose is solved; hashable, so a static argument of the jitted predictors.
+
+    Attributes:
+        model: the pose model, one of ``MODELS`` (``forms``; ``'wheel3'`` is ``one_sided``).
+        iterations: solver steps from the start (at least 1).
+        unrolled: differentiate the iterations instead of the optimality condition
+            (``implicit``): slower, a reference for the implicit gradients.
+    """
+
+    model: str
+    iterations: int
+    unrolled: bool = False
+
+
+def make_solver(model: str, iterations: Optional[int], unrolled: bool = False) -> Solver:
+    """Return the ``Solver`` of validated options; ``iterations`` None is the model's default.
+
+    Raises:
+        ValueError: for an unknown model or fewer than one iteration.
+    """
+    if model not in MODELS:
+        raise ValueError(f'unknown pose model {model!r}; choose one of {", ".join(MODELS)}')
+    iterations = DEFAULT_ITERATIONS[model] if iterations is None else int(iterations)
+    if iterations < 1:
+        raise ValueError(f'iterations must be at least 1, got {iterations}')
+    return Solver(model, iterations, bool(unrolled))
 
 
 def _gn_step(gaps, u, theta, mask):
