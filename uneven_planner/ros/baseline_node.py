@@ -23,9 +23,7 @@ from __future__ import annotations
 from dataclasses import replace
 import functools
 import math
-import signal
 import sys
-import threading
 import time
 import traceback
 from typing import Any, Callable, Optional
@@ -34,12 +32,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, PointCloud2
 from uneven_planner.nav.attitude import AttitudeEstimator, SOURCES
 from uneven_planner.nav.baseline.navigator import BaselineNavigator, ReplanReport
@@ -50,11 +46,11 @@ from uneven_planner.nav.stats import RateMeter
 from uneven_planner.ros import diagnostics
 from uneven_planner.ros.baseline_params import build_settings, NODE_NAME, PARAMETERS
 from uneven_planner.ros.baseline_params import unknown_names, usage
-from uneven_planner.ros.conversions import check_cloud, cloud_to_xyz, imu_to_sample, make_twist
+from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
 from uneven_planner.ros.conversions import make_twist_stamped, odometry_to_state, path_msg
 from uneven_planner.ros.conversions import pose_stamped_to_xy, sec_to_stamp, stamp_to_sec
-from uneven_planner.ros.executor import make_executor
 from uneven_planner.ros.frames import Frames
+from uneven_planner.ros.node_shell import CloudInbox, run_node
 from uneven_planner.ros.startup import clock_mismatch
 
 LOG_REPEAT_S = 10.0  # a repeated kind of bad input is logged at most this often
@@ -118,7 +114,7 @@ class BaselineNode(Node):
         self._counts = {'clouds': 0, 'clouds_superseded': 0, 'clouds_dropped': 0,
                         'odom_dropped': 0, 'goals_dropped': 0, 'imu_dropped': 0,
                         'clock_jumps': 0, 'callback_errors': 0}
-        self._cloud_msg: Optional[PointCloud2] = None
+        self._clouds = CloudInbox(self._counts, self._warn)
         self._status = Status('no_goal', 'ready')
         self._odom_wall = -math.inf
         self._z = 0.0  # base_link height over 2-D odometry, from the map (held over gaps)
@@ -139,8 +135,9 @@ class BaselineNode(Node):
         """Create the publishers, subscriptions and steady-clock timers."""
         p = self._p
         latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        # Depth 1, as planner_node and Nav2: after a network stall no queue of stale commands.
         self._cmd_pub = self.create_publisher(TwistStamped if p['twist_stamped'] else Twist,
-                                              'cmd_vel', 10)
+                                              'cmd_vel', 1)
         self._plan_pub = self.create_publisher(PathMsg, 'plan', latched)
         self._diag_pub = self.create_publisher(DiagnosticArray, 'diagnostics', 10)
         self.create_subscription(PointCloud2, 'points', self._on_cloud, qos_profile_sensor_data)
@@ -158,17 +155,7 @@ class BaselineNode(Node):
     @_guarded('cloud callback')
     def _on_cloud(self, msg: PointCloud2) -> None:
         """Keep only the newest well-formed cloud; the map timer processes it."""
-        self._counts['clouds'] += 1
-        try:
-            check_cloud(msg, max_points=self._p['max_cloud_points'])
-        except CloudError as error:  # dropped here, so it cannot supersede a good cloud
-            self._counts['clouds_dropped'] += 1
-            self._warn(f'cloud_{error.kind}', f'dropped malformed cloud ({error.kind}): '
-                       f'{error}')
-            return
-        if self._cloud_msg is not None:
-            self._counts['clouds_superseded'] += 1
-        self._cloud_msg = msg
+        self._clouds.put(msg, self._p['max_cloud_points'])
 
     @_guarded('odometry callback')
     def _on_odom(self, msg: Odometry) -> None:
@@ -240,7 +227,7 @@ class BaselineNode(Node):
     @_guarded('map update timer')
     def _ingest_cloud(self) -> None:
         """Decode, transform and add the newest cloud to the map; drop bad ones with a log."""
-        msg, self._cloud_msg = self._cloud_msg, None
+        msg = self._clouds.take()
         if msg is None:
             return
         try:
@@ -430,45 +417,18 @@ class BaselineNode(Node):
                 f'received, {self._counts["clouds_dropped"]} dropped')
 
 
+def _close(node: BaselineNode) -> None:
+    """Command zero, let it leave, log the run's summary and destroy the node."""
+    node.stop('shutting down')
+    time.sleep(FLUSH_S)
+    node.get_logger().info(node.summary())
+    node.destroy_node()
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     """Run the node until SIGINT / SIGTERM; ``--help`` prints the usage. Returns the exit code."""
-    args = sys.argv[1:] if argv is None else list(argv)
-    own = args[:args.index('--ros-args')] if '--ros-args' in args else args
-    if '-h' in own or '--help' in own:
-        print(usage())
-        return 0
-    if own:
-        print(f'{NODE_NAME}: error: unknown arguments {own} (see --help)', file=sys.stderr)
-        return 2
-    try:
-        rclpy.init(args=[NODE_NAME] + args, signal_handler_options=SignalHandlerOptions.NO)
-    except RuntimeError as error:
-        print(f'{NODE_NAME}: error: {str(error).split(", at ")[0]}', file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    previous = {signum: signal.signal(signum, lambda *_: stop.set())
-                for signum in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
-    try:
-        node = BaselineNode()
-        executor = make_executor()
-        executor.add_node(node)
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-    except BaselineNodeError as error:
-        print(f'{NODE_NAME}: error: {error}', file=sys.stderr)
-        code = 1
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if node is not None:
-            node.stop('shutting down')
-            time.sleep(FLUSH_S)
-            node.get_logger().info(node.summary())
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, argv, usage, lambda stop: BaselineNode(), BaselineNodeError,
+                    close=_close)
 
 
 if __name__ == '__main__':

@@ -34,7 +34,6 @@ odometry's twist is the body-frame velocity without its z parts (what a wheel-od
 from __future__ import annotations
 
 import math
-import signal
 import sys
 import threading
 import time
@@ -44,12 +43,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
 import numpy as np
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
-from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, PointCloud2
 
@@ -58,7 +55,7 @@ from uneven_planner.nav.transforms import rotation_matrix
 from uneven_planner.ros.conversions import make_imu, make_odometry, sec_to_stamp
 from uneven_planner.ros.conversions import twist_stamped_to_vw
 from uneven_planner.ros.conversions import twist_to_vw, xyz_to_cloud
-from uneven_planner.ros.executor import make_executor
+from uneven_planner.ros.node_shell import run_node, spin_until
 from uneven_planner.ros.params import ParamSpec
 from uneven_planner.sim.drive import SkidSteerDriver
 from uneven_planner.sim.imu import ImuModel
@@ -440,44 +437,17 @@ class HuskySimNode(Node):
         self.world.close()
 
 
+def _spin(node: HuskySimNode, executor: Any, stop: threading.Event) -> int:
+    """Spin until a stop request, then log the run's summary."""
+    spin_until(executor, stop.is_set)
+    node.get_logger().info(node.summary())
+    return 0
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     """Run the sim until SIGINT / SIGTERM; ``--help`` prints the usage. Returns the exit code."""
-    args = sys.argv[1:] if argv is None else list(argv)
-    own = args[:args.index('--ros-args')] if '--ros-args' in args else args
-    if '-h' in own or '--help' in own:
-        print(usage())
-        return 0
-    if own:
-        print(f'{NODE_NAME}: error: unknown arguments {own} (see --help)', file=sys.stderr)
-        return 2
-    try:
-        # Own signal handling: a stop request ends the loop between ticks, so no callback is
-        # cut off half-way (rclpy's handler invalidates the context under a running tick).
-        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    except RuntimeError as error:
-        print(f'{NODE_NAME}: error: {str(error).split(", at ")[0]}', file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    previous = {signum: signal.signal(signum, lambda *_: stop.set())
-                for signum in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    try:
-        node = HuskySimNode()
-        executor = make_executor()
-        executor.add_node(node)
-        while not stop.is_set():
-            executor.spin_once(timeout_sec=0.1)
-        node.get_logger().info(node.summary())
-    except SimConfigError as error:
-        print(f'{NODE_NAME}: error: {error}', file=sys.stderr)
-        return 1
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(NODE_NAME, argv, usage, lambda stop: HuskySimNode(), SimConfigError,
+                    spin=_spin)
 
 
 if __name__ == '__main__':

@@ -52,7 +52,6 @@ from __future__ import annotations
 
 import functools
 import math
-import signal
 import sys
 import threading
 import time
@@ -64,13 +63,11 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry, Path as PathMsg
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, QoSProfile
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import Imu, PointCloud2
 from std_msgs.msg import Bool, Empty
 from std_srvs.srv import Trigger
@@ -84,12 +81,12 @@ from uneven_planner.nav.receding_horizon import RecedingHorizonPlanner
 from uneven_planner.nav.stats import RateMeter
 from uneven_planner.nav.warm_up import warm_up
 from uneven_planner.ros import diagnostics, markers
-from uneven_planner.ros.conversions import check_cloud, cloud_to_xyz, imu_to_sample, make_twist
+from uneven_planner.ros.conversions import cloud_to_xyz, imu_to_sample, make_twist
 from uneven_planner.ros.conversions import make_twist_stamped
 from uneven_planner.ros.conversions import odometry_to_state, path_msg, pose_stamped_to_xy
 from uneven_planner.ros.conversions import sec_to_stamp, stamp_to_sec
-from uneven_planner.ros.executor import make_executor
 from uneven_planner.ros.frames import Frames, WorldGoal
+from uneven_planner.ros.node_shell import CloudInbox, run_node, spin_until
 from uneven_planner.ros.planner_params import build_settings, NODE_NAME, PARAMETERS
 from uneven_planner.ros.planner_params import PLANNER_NAMES, Settings, SPECS, unknown_names
 from uneven_planner.ros.planner_params import usage
@@ -161,8 +158,7 @@ class PlannerNode(LifecycleNode):
         self._counts = {'clouds': 0, 'clouds_superseded': 0, 'clouds_dropped': 0,
                         'odom_dropped': 0, 'goals_dropped': 0, 'clock_jumps': 0,
                         'callback_errors': 0}
-        self._cloud_lock = threading.Lock()
-        self._cloud_msg: Optional[PointCloud2] = None
+        self._clouds = CloudInbox(self._counts, self._warn)
         self._status = Status('starting', 'unconfigured')
         self._odom_wall = -math.inf  # steady-clock time of the last valid odometry
         self._idle_zero_sent = False
@@ -507,20 +503,7 @@ class PlannerNode(LifecycleNode):
         """Keep only the newest well-formed cloud; the map timer processes it."""
         if not self._active:
             return
-        try:
-            check_cloud(msg, max_points=self._p['max_cloud_points'])
-        except CloudError as error:  # dropped here, so it cannot supersede a good cloud
-            with self._cloud_lock:
-                self._counts['clouds'] += 1
-                self._counts['clouds_dropped'] += 1
-            self._warn(f'cloud_{error.kind}', f'dropped malformed cloud ({error.kind}): '
-                       f'{error}')
-            return
-        with self._cloud_lock:
-            self._counts['clouds'] += 1
-            if self._cloud_msg is not None:
-                self._counts['clouds_superseded'] += 1
-            self._cloud_msg = msg
+        self._clouds.put(msg, self._p['max_cloud_points'])
 
     @_guarded('odometry callback')
     def _on_odom(self, msg: Odometry) -> None:
@@ -733,8 +716,7 @@ class PlannerNode(LifecycleNode):
         """Decode, transform and add the newest cloud to the map; drop bad ones with a log."""
         if not self._active:
             return
-        with self._cloud_lock:
-            msg, self._cloud_msg = self._cloud_msg, None
+        msg = self._clouds.take()
         if msg is None:
             return
         try:
@@ -840,48 +822,25 @@ class PlannerNode(LifecycleNode):
                 f'{self._counts["clouds_dropped"]} dropped')
 
 
+def _spin(node: PlannerNode, executor: Any, stop: threading.Event) -> int:
+    """Configure and activate the node (with ``autostart``), then spin until it is done."""
+    if node.autostart and not node.start() and not stop.is_set():
+        print(f'{NODE_NAME}: error: {node.failed}', file=sys.stderr)
+        return 1
+    spin_until(executor, lambda: stop.is_set() or node.finished)
+    return 0
+
+
+def _close(node: PlannerNode) -> None:
+    """Shut the node down from whatever state it is in, then destroy it."""
+    node.close()
+    node.destroy_node()
+
+
 def main(argv: Optional[list[str]] = None) -> int:
     """Run the node until SIGINT / SIGTERM; ``--help`` prints the usage. Returns the exit code."""
-    args = sys.argv[1:] if argv is None else list(argv)
-    own = args[:args.index('--ros-args')] if '--ros-args' in args else args
-    if '-h' in own or '--help' in own:
-        print(usage())
-        return 0
-    if own:
-        print(f'{NODE_NAME}: error: unknown arguments {own} (see --help)', file=sys.stderr)
-        return 2
-    try:
-        # Own signal handling: a stop request ends the loop between callbacks.
-        rclpy.init(args=[NODE_NAME] + args, signal_handler_options=SignalHandlerOptions.NO)
-    except RuntimeError as error:
-        print(f'{NODE_NAME}: error: {str(error).split(", at ")[0]}', file=sys.stderr)
-        return 2
-    stop = threading.Event()
-    previous = {signum: signal.signal(signum, lambda *_: stop.set())
-                for signum in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
-    try:
-        node = PlannerNode(stop=stop)
-        executor = make_executor()
-        executor.add_node(node)
-        if node.autostart and not node.start() and not stop.is_set():
-            print(f'{NODE_NAME}: error: {node.failed}', file=sys.stderr)
-            code = 1
-        else:
-            while not stop.is_set() and not node.finished:
-                executor.spin_once(timeout_sec=0.1)
-    except PlannerNodeError as error:
-        print(f'{NODE_NAME}: error: {error}', file=sys.stderr)
-        code = 1
-    finally:
-        for signum, handler in previous.items():
-            signal.signal(signum, handler)
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return run_node(NODE_NAME, argv, usage, lambda stop: PlannerNode(stop=stop),
+                    PlannerNodeError, spin=_spin, close=_close)
 
 
 if __name__ == '__main__':
