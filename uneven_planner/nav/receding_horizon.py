@@ -64,16 +64,14 @@ from uneven_planner.core.projection import ProjectionError
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
 from uneven_planner.core.vehicle import Vehicle
-from uneven_planner.nav.body_clearance import check_body_clearance
-from uneven_planner.nav.braking import Brake, braking_margins
+from uneven_planner.nav.braking import Brake
 from uneven_planner.nav.coverage import CoverageGrid, model_residual
 from uneven_planner.nav.cycle_report import CycleReport
-from uneven_planner.nav.gates import check_attitude, check_hidden_drop, check_margins
-from uneven_planner.nav.gates import check_misfit
-from uneven_planner.nav.gates import check_result, input_gate, margins_ahead, Status
+from uneven_planner.nav.gates import input_gate, Status
 from uneven_planner.nav.horizon_config import PlannerLike, RecedingHorizonConfig
 from uneven_planner.nav.local_goal import Blocked, choose_local_goal, LocalGoal
 from uneven_planner.nav.local_map import RollingMap
+from uneven_planner.nav.motion_checks import MotionChecks, MOVING
 from uneven_planner.nav.occlusion import HiddenCells, HiddenDrops, ViewHistory
 from uneven_planner.nav.pose_history import footprint_points, OdomLike, PoseHistory
 from uneven_planner.nav.progress import ProgressMonitor
@@ -84,10 +82,7 @@ from uneven_planner.nav.tracking import TrackingController
 _LATENCY_WINDOW = 1000  # replans kept for the latency statistics
 _SAME_GOAL = 0.01  # m: a re-sent goal this close is the same goal
 _LEAD_WINDOW = 5  # recent replan latencies whose median sets the lead
-_MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
 _MISFIT_POINTS = 4000  # map points the misfit is measured on: ~6 per coarse cell
-_TURN_STEP = math.radians(10.0)  # a turn in place shorter than this is not swept
-_TURN_SAMPLES = 19  # headings of that sweep, <= 10 deg apart (one shape: compiled once)
 
 
 def _spread(points: np.ndarray, count: int) -> np.ndarray:
@@ -123,7 +118,7 @@ class RecedingHorizonPlanner:
         self._controller = TrackingController(**self._tracking)
         self._brake = Brake(config.brake_decel, self._controller.alpha_max)
         self._footprint = footprint_reach(vehicle)
-        self._wheels = vehicle.wheel_centers()[:, :2]
+        self._checks = MotionChecks(config, planner, vehicle)
         self._progress = ProgressMonitor(config.stuck_time_s, config.stuck_progress_m,
                                          config.recoveries)
         self._odom: Optional[OdomLike] = None
@@ -305,6 +300,7 @@ class RecedingHorizonPlanner:
             if planner is not None:
                 self.planner = planner
                 self._warm = None
+            self._checks = MotionChecks(config, self.planner, self.vehicle)
 
     def halt(self, status: Status) -> None:
         """Stop the robot and drop the plan; the next good cycle resumes."""
@@ -432,9 +428,9 @@ class RecedingHorizonPlanner:
             here, _, _ = reference.state_at(now)
             if np.hypot(*(here - robot)) <= self.config.max_tracking_error:
                 pos, vel, acc = reference.state_at(when)
-                yaw = reference.yaw_at(when) if np.hypot(*vel) >= _MOVING else None
+                yaw = reference.yaw_at(when) if np.hypot(*vel) >= MOVING else None
                 return when, tuple(pos), tuple(vel), tuple(acc), yaw
-        moving = math.hypot(odom.vx, odom.vy) >= _MOVING
+        moving = math.hypot(odom.vx, odom.vy) >= MOVING
         return (now, tuple(robot), (odom.vx, odom.vy), tuple(self._accel),
                 odom.yaw if moving else None)
 
@@ -500,30 +496,6 @@ class RecedingHorizonPlanner:
                 'recovering': now < self._recovering_until,
                 'old_goal_plan': self._plan_for_old_goal}
 
-    def _misfit(self, coverage: CoverageGrid, pos: np.ndarray, slack: float) -> float:
-        """Return the largest model misfit within the footprint (plus ``slack``) of positions."""
-        return float(coverage.misfit_at(pos, self._footprint + slack).max(initial=0.0))
-
-    def _hidden_drop(self, drops: Optional[HiddenDrops], pos: np.ndarray,
-                     what: str) -> Optional[Status]:
-        """Return 'unsafe' where a footprint at the positions meets a hidden drop, or None."""
-        if drops is None:
-            return None
-        return check_hidden_drop(drops.at(pos), pos, drops.depth_m, self.config.hidden_drop_m,
-                                 what)
-
-    def _braking(self, poses: Any, pos: np.ndarray, yaw: np.ndarray, vel: np.ndarray,
-                 acc: np.ndarray, mask: np.ndarray, what: str) -> Optional[Status]:
-        """Return 'unsafe' where braking at ``brake_decel`` would tip the robot, or None."""
-        cfg = self.config
-        margins = braking_margins(poses, pos, yaw, vel, acc, cfg.brake_decel, self.vehicle)
-        margin = float(np.min(margins[mask]))
-        if margin < cfg.min_tipover_deg:
-            return Status('unsafe', f'tip-over margin {margin:.1f} deg when braking at '
-                          f'{cfg.brake_decel:g} m/s^2 {what} (limit {cfg.min_tipover_deg:g} '
-                          'deg)')
-        return None
-
     def _ground(self, snap: dict) -> tuple[FourierTerrain, float, Optional[HiddenDrops]]:
         """Fit the patch, measure the misfit and find the hidden drops (dilated by the slack).
 
@@ -548,93 +520,6 @@ class RecedingHorizonPlanner:
                 self.view.latch(drops)
         return terrain, fit_time, drops
 
-    def _check_plan(self, result: Any, mask: np.ndarray, snap: dict,
-                    drops: Optional[HiddenDrops], what: str, seen: np.ndarray,
-                    backing: bool = False
-                    ) -> tuple[Optional[Status], Optional[float], Optional[float]]:
-        """Every gate a motion passes: (why it is refused or None, its margin, its residual).
-
-        Margins, residual and attitude over ``mask`` (``nav.gates.check_result``), the margin
-        under braking, the misfit around its path (footprint dilated by the tracking error),
-        the chassis' clearance over ``mask`` (``nav.body_clearance``), no hidden drop along
-        all of it, and no wheel on hidden ground over ``seen`` (for a back-off also none on
-        unobserved ground).
-        """
-        cfg = self.config
-        status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
-                                                cfg.max_residual_m, cfg.max_attitude_deg)
-        pos = np.asarray(result.pos)
-        if status is None:
-            status = self._braking(result.poses, pos, np.asarray(result.yaw),
-                                   np.asarray(result.vel), np.asarray(result.acc), mask, what)
-        if status is None:
-            status = check_misfit(self._misfit(snap['coverage'], pos[mask], snap['slack']),
-                                  cfg.max_misfit_m, what)
-        if status is None:
-            status = check_body_clearance(snap['terrain'], pos, np.asarray(result.yaw),
-                                          result.poses, mask, cfg.min_body_clearance_m,
-                                          self.vehicle, what)
-        if status is None:
-            status = self._hidden_drop(drops, pos, what)
-        if status is None:
-            status = self._unseen(snap, pos[seen], np.asarray(result.yaw)[seen], what,
-                                  backing=backing)
-        return status, margin, residual
-
-    def _turn_in_place(self, terrain: FourierTerrain, start: Sequence[float], yaw: float,
-                       result: Any) -> Optional[Status]:
-        """Check the turn in place onto a plan that leaves from rest; None if it holds.
-
-        The controller turns the robot from its heading onto the plan's before it drives
-        off, so every heading of that sweep must stand at rest (margin, residual). A fixed
-        number of headings: a new array length would compile the pose model anew on the
-        planning thread, stalling it (and, through the GIL, the command timer) for seconds.
-        """
-        cfg = self.config
-        speed = np.hypot(*np.asarray(result.vel).T)
-        moving = np.flatnonzero(speed >= _MOVING)
-        if moving.size == 0:
-            return None
-        turn = (float(np.asarray(result.yaw)[moving[0]]) - yaw + math.pi) % (2 * math.pi) \
-            - math.pi
-        if abs(turn) < _TURN_STEP:
-            return None
-        yaws = yaw + turn * np.linspace(0.0, 1.0, _TURN_SAMPLES)
-        x, y = np.full(yaws.shape, float(start[0])), np.full(yaws.shape, float(start[1]))
-        margin, residual = self.planner.at_rest(terrain, x, y, yaws)
-        worst = int(np.argmin(margin))
-        status = check_margins(float(margin[worst]), float(np.max(residual)),
-                               cfg.min_tipover_deg, cfg.max_residual_m,
-                               f'turning in place {math.degrees(turn):.0f} deg onto the plan')
-        return status
-
-    def _recheck(self, now: float, reference: Optional[Reference], terrain: FourierTerrain,
-                 snap: dict, drops: Optional[HiddenDrops], base: dict) -> Optional[Status]:
-        """Check the followed plan from ``now`` on against the newest fit; None if it holds."""
-        if reference is None or reference.result is None:
-            return None
-        cfg = self.config
-        evaluation = self.planner.evaluate(terrain, reference.result)
-        horizon = math.inf if reference.final else cfg.safety_horizon_s
-        ahead = reference.ahead(now, horizon)
-        margin, residual = margins_ahead(evaluation.theta, evaluation.pose.residual, ahead)
-        base['kept_min_tipover_deg'] = margin
-        what = 'ahead of the followed plan on the newest terrain'
-        rest = reference.ahead(now, math.inf)
-        soon = reference.ahead(now, cfg.observed_horizon_s)
-        return (check_margins(margin, residual, cfg.min_tipover_deg, cfg.max_residual_m, what)
-                or check_attitude(evaluation.pose, ahead, cfg.max_attitude_deg, what)
-                or self._braking(evaluation.pose, reference.pos, reference.yaw,
-                                 reference.vel, reference.acc, ahead, what)
-                or check_misfit(self._misfit(snap['coverage'], reference.pos[ahead],
-                                             snap['slack']), cfg.max_misfit_m, what)
-                or check_body_clearance(terrain, reference.pos, reference.yaw,
-                                        evaluation.pose, ahead, cfg.min_body_clearance_m,
-                                        self.vehicle, what)
-                or self._hidden_drop(drops, reference.pos[rest], what)
-                or self._unseen(snap, reference.pos[soon], reference.yaw[soon], what,
-                                backing=reference.backing))
-
     def _blocked(self, hidden: Optional[HiddenCells], drops: Optional[HiddenDrops]
                  ) -> Optional[Blocked]:
         """Return the ``nav.local_goal.Blocked`` test of the LiDAR's hidden ground, or None.
@@ -646,17 +531,10 @@ class RecedingHorizonPlanner:
             return None
 
         def blocked(xy: np.ndarray, yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-            return drops.at(xy), hidden.at(self._wheel_points(xy, yaw)).reshape(
+            return drops.at(xy), hidden.at(self._checks.wheel_points(xy, yaw)).reshape(
                 len(xy), -1).any(axis=1)
 
         return blocked
-
-    def _wheel_points(self, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
-        """Return the (M * 4, 2) wheel centres of the (M, 2) poses with headings ``yaw``."""
-        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        wx, wy = self._wheels[:, 0][None], self._wheels[:, 1][None]
-        wheels = np.stack([xy[:, :1] + c * wx - s * wy, xy[:, 1:2] + s * wx + c * wy], -1)
-        return wheels.reshape(-1, 2)
 
     def _judge(self, terrain: FourierTerrain) -> Callable:
         """Return the at-rest judge of ``nav.local_goal`` on a terrain."""
@@ -695,7 +573,7 @@ class RecedingHorizonPlanner:
                     hidden_drop_cells=0 if drops is None else drops.cells)
         if action == 'recover':
             return self._recover(now, odom, snap, terrain, drops, base)
-        kept = self._recheck(now, reference, terrain, snap, drops, base)
+        kept = self._checks.recheck(now, reference, terrain, snap, drops, base)
         # A plan to a goal since replaced is re-planned from, never fallen back on.
         fallback = None if snap['old_goal_plan'] else reference
         start_time, start_pos, start_vel, start_acc, start_yaw = self._start_state(
@@ -745,12 +623,12 @@ class RecedingHorizonPlanner:
         times = np.asarray(result.times, dtype=float)
         mask = np.ones(times.shape, dtype=bool) if local.final else \
             times <= cfg.safety_horizon_s
-        status, margin, residual = self._check_plan(result, mask, snap, drops,
-                                                    'along the new plan',
-                                                    times <= cfg.observed_horizon_s)
+        status, margin, residual = self._checks.check_plan(result, mask, snap, drops,
+                                                           'along the new plan',
+                                                           times <= cfg.observed_horizon_s)
         base.update(min_tipover_deg=margin, max_residual_m=residual)
-        if status is None and start_yaw is None and np.hypot(*start_vel) < _MOVING:
-            status = self._turn_in_place(terrain, start_pos, odom.yaw, result)
+        if status is None and start_yaw is None and np.hypot(*start_vel) < MOVING:
+            status = self._checks.turn_in_place(terrain, start_pos, odom.yaw, result)
         latency = self._clock() - started
         if status is not None:
             return self._keep_or_fail(now, token, kept, fallback, status, base, latency)
@@ -812,8 +690,8 @@ class RecedingHorizonPlanner:
             return self._report(CycleReport(now, Status(
                 'recovering', f'back-off not planned ({error}); re-planning'), **base))
         whole = np.ones(len(result.times), dtype=bool)
-        check = self._check_plan(result, whole, snap, drops, 'along the back-off', whole,
-                                 backing=True)[0]
+        check = self._checks.check_plan(result, whole, snap, drops, 'along the back-off', whole,
+                                        backing=True)[0]
         if check is not None:
             return self._report(CycleReport(now, Status(
                 'recovering', f'back-off refused ({check.message}); re-planning'), **base))
@@ -830,31 +708,6 @@ class RecedingHorizonPlanner:
             self._progress.hold(plan.end_time)
         return self._report(CycleReport(now, status, **base))
 
-    def _unseen(self, snap: dict, pos: np.ndarray, yaw: np.ndarray, what: str,
-                backing: bool = False) -> Optional[Status]:
-        """Return 'unsafe' where a wheel at the poses would stand on ground not seen.
-
-        Hidden ground of an open shadow (in the LiDAR's view, never hit, and running into
-        ground never in view: beyond an edge or a crest, however deep), or within
-        ``hidden_drop_clearance`` (plus the tracking error) of it, for every motion; unobserved
-        ground (no map point in its coverage cell) for a back-off, which drives into the blind
-        disc. Ground never in view ahead (the blind disc at the start) gets the benefit of the
-        doubt.
-        """
-        wheels = self._wheel_points(pos, yaw)
-        bad = np.zeros(len(wheels), dtype=bool)
-        if snap['hidden'] is not None:
-            bad |= snap['hidden'].at(wheels, self.config.hidden_drop_clearance + snap['slack'],
-                                     open_only=True)
-        kind = 'ground the LiDAR had in view but never hit'
-        if backing and not bad.any():
-            bad = ~snap['coverage'].observed_at(wheels)
-            kind = 'unobserved ground'
-        if not bad.any():
-            return None
-        x, y = wheels[int(np.argmax(bad))]
-        return Status('unsafe', f'a wheel would stand on {kind} at ({x:.2f}, {y:.2f}) {what}')
-
     def _recheck_recovery(self, now: float, snap: dict, base: dict) -> CycleReport:
         """Re-check a running back-off on the newest fit: keep it, or stop the robot."""
         try:
@@ -864,7 +717,7 @@ class RecedingHorizonPlanner:
                               Status('low_coverage', f'terrain fit failed: {error}'), base)
         base.update(fit_time_s=fit_time, terrain=terrain)
         reference = snap['reference']
-        kept = self._recheck(now, reference, terrain, snap, drops, base)
+        kept = self._checks.recheck(now, reference, terrain, snap, drops, base)
         if kept is not None:
             return self._fail(now, snap['token'], kept, base)
         with self._lock:

@@ -1,0 +1,188 @@
+"""Every gate a motion passes: a new plan, a back-off, a turn in place, the followed plan.
+
+``MotionChecks`` holds the checks the receding-horizon cycle (``nav.receding_horizon``) runs
+on each motion before and while the robot drives it: the margins, residual and attitude
+(``nav.gates``), the margin under braking (``nav.braking``), the terrain misfit around the
+path and the chassis' clearance (``nav.body_clearance``), hidden drops and hidden ground
+(``nav.occlusion``), and at rest the turn onto a plan. Each returns why a motion is refused,
+or None. It is rebuilt when the settings change.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Optional, Sequence
+
+import numpy as np
+
+from uneven_planner.core.patch import footprint_reach
+from uneven_planner.core.terrain import FourierTerrain
+from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.body_clearance import check_body_clearance
+from uneven_planner.nav.braking import braking_margins
+from uneven_planner.nav.coverage import CoverageGrid
+from uneven_planner.nav.gates import check_attitude, check_hidden_drop, check_margins
+from uneven_planner.nav.gates import check_misfit, check_result, margins_ahead, Status
+from uneven_planner.nav.horizon_config import PlannerLike, RecedingHorizonConfig
+from uneven_planner.nav.occlusion import HiddenDrops
+from uneven_planner.nav.reference import Reference
+
+MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
+_TURN_STEP = math.radians(10.0)  # a turn in place shorter than this is not swept
+_TURN_SAMPLES = 19  # headings of that sweep, <= 10 deg apart (one shape: compiled once)
+
+
+class MotionChecks:
+    """The checks of every motion under one configuration, planner and vehicle."""
+
+    def __init__(self, config: RecedingHorizonConfig, planner: PlannerLike,
+                 vehicle: Vehicle) -> None:
+        """Keep the settings; the footprint's reach and the wheels come from the vehicle."""
+        self.config = config
+        self.planner = planner
+        self.vehicle = vehicle
+        self._footprint = footprint_reach(vehicle)
+        self._wheels = vehicle.wheel_centers()[:, :2]
+
+    def check_plan(self, result: Any, mask: np.ndarray, snap: dict,
+                   drops: Optional[HiddenDrops], what: str, seen: np.ndarray,
+                   backing: bool = False
+                   ) -> tuple[Optional[Status], Optional[float], Optional[float]]:
+        """Every gate a motion passes: (why it is refused or None, its margin, its residual).
+
+        Margins, residual and attitude over ``mask`` (``nav.gates.check_result``), the margin
+        under braking, the misfit around its path (footprint dilated by the tracking error),
+        the chassis' clearance over ``mask`` (``nav.body_clearance``), no hidden drop along
+        all of it, and no wheel on hidden ground over ``seen`` (for a back-off also none on
+        unobserved ground).
+        """
+        cfg = self.config
+        status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
+                                                cfg.max_residual_m, cfg.max_attitude_deg)
+        pos = np.asarray(result.pos)
+        if status is None:
+            status = self._braking(result.poses, pos, np.asarray(result.yaw),
+                                   np.asarray(result.vel), np.asarray(result.acc), mask, what)
+        if status is None:
+            status = check_misfit(self._misfit(snap['coverage'], pos[mask], snap['slack']),
+                                  cfg.max_misfit_m, what)
+        if status is None:
+            status = check_body_clearance(snap['terrain'], pos, np.asarray(result.yaw),
+                                          result.poses, mask, cfg.min_body_clearance_m,
+                                          self.vehicle, what)
+        if status is None:
+            status = self._hidden_drop(drops, pos, what)
+        if status is None:
+            status = self.unseen(snap, pos[seen], np.asarray(result.yaw)[seen], what,
+                                 backing=backing)
+        return status, margin, residual
+
+    def recheck(self, now: float, reference: Optional[Reference], terrain: FourierTerrain,
+                snap: dict, drops: Optional[HiddenDrops], base: dict) -> Optional[Status]:
+        """Check the followed plan from ``now`` on against the newest fit; None if it holds."""
+        if reference is None or reference.result is None:
+            return None
+        cfg = self.config
+        evaluation = self.planner.evaluate(terrain, reference.result)
+        horizon = math.inf if reference.final else cfg.safety_horizon_s
+        ahead = reference.ahead(now, horizon)
+        margin, residual = margins_ahead(evaluation.theta, evaluation.pose.residual, ahead)
+        base['kept_min_tipover_deg'] = margin
+        what = 'ahead of the followed plan on the newest terrain'
+        rest = reference.ahead(now, math.inf)
+        soon = reference.ahead(now, cfg.observed_horizon_s)
+        return (check_margins(margin, residual, cfg.min_tipover_deg, cfg.max_residual_m, what)
+                or check_attitude(evaluation.pose, ahead, cfg.max_attitude_deg, what)
+                or self._braking(evaluation.pose, reference.pos, reference.yaw,
+                                 reference.vel, reference.acc, ahead, what)
+                or check_misfit(self._misfit(snap['coverage'], reference.pos[ahead],
+                                             snap['slack']), cfg.max_misfit_m, what)
+                or check_body_clearance(terrain, reference.pos, reference.yaw,
+                                        evaluation.pose, ahead, cfg.min_body_clearance_m,
+                                        self.vehicle, what)
+                or self._hidden_drop(drops, reference.pos[rest], what)
+                or self.unseen(snap, reference.pos[soon], reference.yaw[soon], what,
+                               backing=reference.backing))
+
+    def turn_in_place(self, terrain: FourierTerrain, start: Sequence[float], yaw: float,
+                      result: Any) -> Optional[Status]:
+        """Check the turn in place onto a plan that leaves from rest; None if it holds.
+
+        The controller turns the robot from its heading onto the plan's before it drives
+        off, so every heading of that sweep must stand at rest (margin, residual). A fixed
+        number of headings: a new array length would compile the pose model anew on the
+        planning thread, stalling it (and, through the GIL, the command timer) for seconds.
+        """
+        cfg = self.config
+        speed = np.hypot(*np.asarray(result.vel).T)
+        moving = np.flatnonzero(speed >= MOVING)
+        if moving.size == 0:
+            return None
+        turn = (float(np.asarray(result.yaw)[moving[0]]) - yaw + math.pi) % (2 * math.pi) \
+            - math.pi
+        if abs(turn) < _TURN_STEP:
+            return None
+        yaws = yaw + turn * np.linspace(0.0, 1.0, _TURN_SAMPLES)
+        x, y = np.full(yaws.shape, float(start[0])), np.full(yaws.shape, float(start[1]))
+        margin, residual = self.planner.at_rest(terrain, x, y, yaws)
+        worst = int(np.argmin(margin))
+        status = check_margins(float(margin[worst]), float(np.max(residual)),
+                               cfg.min_tipover_deg, cfg.max_residual_m,
+                               f'turning in place {math.degrees(turn):.0f} deg onto the plan')
+        return status
+
+    def unseen(self, snap: dict, pos: np.ndarray, yaw: np.ndarray, what: str,
+               backing: bool = False) -> Optional[Status]:
+        """Return 'unsafe' where a wheel at the poses would stand on ground not seen.
+
+        Hidden ground of an open shadow (in the LiDAR's view, never hit, and running into
+        ground never in view: beyond an edge or a crest, however deep), or within
+        ``hidden_drop_clearance`` (plus the tracking error) of it, for every motion; unobserved
+        ground (no map point in its coverage cell) for a back-off, which drives into the blind
+        disc. Ground never in view ahead (the blind disc at the start) gets the benefit of the
+        doubt.
+        """
+        wheels = self.wheel_points(pos, yaw)
+        bad = np.zeros(len(wheels), dtype=bool)
+        if snap['hidden'] is not None:
+            bad |= snap['hidden'].at(wheels, self.config.hidden_drop_clearance + snap['slack'],
+                                     open_only=True)
+        kind = 'ground the LiDAR had in view but never hit'
+        if backing and not bad.any():
+            bad = ~snap['coverage'].observed_at(wheels)
+            kind = 'unobserved ground'
+        if not bad.any():
+            return None
+        x, y = wheels[int(np.argmax(bad))]
+        return Status('unsafe', f'a wheel would stand on {kind} at ({x:.2f}, {y:.2f}) {what}')
+
+    def wheel_points(self, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """Return the (M * 4, 2) wheel centres of the (M, 2) poses with headings ``yaw``."""
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        wx, wy = self._wheels[:, 0][None], self._wheels[:, 1][None]
+        wheels = np.stack([xy[:, :1] + c * wx - s * wy, xy[:, 1:2] + s * wx + c * wy], -1)
+        return wheels.reshape(-1, 2)
+
+    def _misfit(self, coverage: CoverageGrid, pos: np.ndarray, slack: float) -> float:
+        """Return the largest model misfit within the footprint (plus ``slack``) of positions."""
+        return float(coverage.misfit_at(pos, self._footprint + slack).max(initial=0.0))
+
+    def _hidden_drop(self, drops: Optional[HiddenDrops], pos: np.ndarray,
+                     what: str) -> Optional[Status]:
+        """Return 'unsafe' where a footprint at the positions meets a hidden drop, or None."""
+        if drops is None:
+            return None
+        return check_hidden_drop(drops.at(pos), pos, drops.depth_m, self.config.hidden_drop_m,
+                                 what)
+
+    def _braking(self, poses: Any, pos: np.ndarray, yaw: np.ndarray, vel: np.ndarray,
+                 acc: np.ndarray, mask: np.ndarray, what: str) -> Optional[Status]:
+        """Return 'unsafe' where braking at ``brake_decel`` would tip the robot, or None."""
+        cfg = self.config
+        margins = braking_margins(poses, pos, yaw, vel, acc, cfg.brake_decel, self.vehicle)
+        margin = float(np.min(margins[mask]))
+        if margin < cfg.min_tipover_deg:
+            return Status('unsafe', f'tip-over margin {margin:.1f} deg when braking at '
+                          f'{cfg.brake_decel:g} m/s^2 {what} (limit {cfg.min_tipover_deg:g} '
+                          'deg)')
+        return None
