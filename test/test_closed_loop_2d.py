@@ -66,7 +66,10 @@ def test_two_d_odometry_and_imu_reach_the_goal_with_true_margins(tmp_path):
     assert report['reached'], report['outcome']
     assert not report['tipped'] and report['final_distance_m'] <= 0.5
     assert report['odom_error_m'] < 1e-3  # the noise-off odometry is the truth
-    assert report['attitude_sources'] == ['imu']  # the odometry's zeros were never taken
+    # The odometry's zeros were never taken: the IMU, or its last attitude held while a
+    # sample was late.
+    assert 'imu' in report['attitude_sources']
+    assert set(report['attitude_sources']) <= {'imu', 'held'}, report['attitude_sources']
     assert report['max_abs_roll_deg'] > 4.0  # the sim's truth: a course that is not level
     errors = _plan_attitude_errors_deg(report)
     # The plans cover the drive: at 1 m/s it lasts ~14 s, ~700 odometry samples, of which

@@ -156,6 +156,16 @@ def test_two_d_odometry_takes_roll_and_pitch_from_a_recent_imu(plane):
     assert stale.roll != pytest.approx(roll, abs=0.01)
 
 
+def test_a_late_imu_sample_before_the_first_fit_holds_its_attitude_not_level():
+    estimator = AttitudeEstimator()
+    roll, pitch = 0.12, -0.07
+    estimator.on_imu(ImuSample(10.0, tuple(rpy_to_quat(roll, pitch, -2.0)), (0.0, 0.0, 9.8)))
+    assert estimator.complete(_odom(stamp=10.2)).roll == pytest.approx(roll, abs=1e-9)
+    late = estimator.complete(_odom(stamp=11.0))  # the IMU is 1 s old and no terrain yet
+    assert estimator.source == 'held'
+    assert (late.roll, late.pitch) == pytest.approx((roll, pitch), abs=1e-9)
+
+
 @pytest.mark.parametrize('x, y, yaw', [(1.0, -0.5, 0.7), (-2.0, 1.5, 2.0), (0.5, 3.0, -1.0)])
 def test_without_imu_the_pose_model_rests_the_vehicle_on_the_plane(plane, x, y, yaw):
     vehicle = Vehicle()

@@ -54,7 +54,7 @@ SOURCES = {  # where the last z, roll, pitch came from: what the node logs and r
     'odometry': 'the odometry (3-D)',
     'imu': 'the IMU (roll, pitch) and the pose model on the fitted terrain (z)',
     'terrain': 'the pose model on the fitted terrain (no recent IMU sample)',
-    'held': 'the last terrain estimate (the robot is outside the fitted patch)',
+    'held': 'the last estimate (outside the fitted patch, or the IMU late before a fit)',
     'level': 'none yet: level and z = 0 until the first terrain fit',
 }
 
@@ -252,6 +252,8 @@ class AttitudeEstimator:
     def _terrain_pose(self, state: OdomState) -> tuple[float, float, float, str]:
         """Return (z, roll, pitch, source) of the vehicle resting on the patch at the state."""
         if self._terrain is None:
+            if self._imu_rp is not None:  # a late IMU sample before the first fit: keep its
+                return (self._held[0], *self._imu_rp, 'held')  # attitude, not level
             return (*self._held, 'level')
         _, grid, cx, cy, radius = self._terrain
         if math.hypot(state.x - cx, state.y - cy) + self._reach > radius:
