@@ -1,4 +1,4 @@
-"""The closed-loop campaign (issue 11) without the sim: courses, runs, resume, summary, progress.
+"""The closed-loop campaign without the sim: courses, runs, resume, summary, progress.
 
 The runner that drives the sim is injected, so these tests check the campaign's bookkeeping
 (which runs, where the reports go, what is reused, what the summary and the report say) on

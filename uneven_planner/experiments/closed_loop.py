@@ -1,4 +1,4 @@
-"""Closed-loop campaign (``experiment closed-loop``, issue 11): courses x variants in the sim.
+"""Closed-loop campaign (``experiment closed-loop``): courses x variants in the sim.
 
 Course i of the default set runs on a generated 40 m terrain of kind ``CAMPAIGN_KINDS[i % 9]``
 (the rough kinds, then the smooth ones), seed ``1 + i // 9`` (seed 0 tunes the planner, so the

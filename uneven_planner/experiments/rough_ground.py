@@ -1,4 +1,4 @@
-"""Issue 8 on the rough kinds: Q1 of the planner's own pipeline, and the fidelity of its plans.
+"""The rough kinds: Q1 of the planner's own pipeline, and the fidelity of its plans.
 
 ``experiment pose-rough``: ``validate_pose`` on each rough kind (``sim.terrains.ROUGH_KINDS``)
 with the planner's pipeline (its terrain model and the one-sided contact model ``wheel3``,
@@ -35,7 +35,7 @@ POSE_PIPELINES = (('grid', 'residual', PLANNER_CONTACT), ('scans', 'residual', P
                   ('grid', 'fourier', PLANNER_CONTACT),
                   ('scan-cells', 'residual', PLANNER_CONTACT))
 POSES_PER_PLAN = 8
-# Goals of issue 8, degrees and centimetres.
+# The goals set for the rough kinds, degrees and centimetres.
 POSE_GOALS = {'median_deg': 0.4, 'p95_deg': 1.2, 'z_median_cm': 0.5}
 FIDELITY_GOALS = {'median_deg': 0.5, 'p95_deg': 1.5}
 

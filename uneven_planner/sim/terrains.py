@@ -5,7 +5,7 @@ and crests, smoothstep ramps, planes) whose widths are at least ~0.6 m; each com
 scaled to a target steepness and the sum is rescaled if its steepest cell exceeds
 ``MAX_SLOPE_DEG``.
 
-Rough kinds (``ROUGH_KINDS``, issue 8): features of the robot's own size, where a rigid Husky
+Rough kinds (``ROUGH_KINDS``): features of the robot's own size, where a rigid Husky
 stands on three wheels and a coarse terrain model fails. Sizes are "across" at half height
 (the full width at half maximum of a bump, a rock or the channel), heights crest to trough:
 
