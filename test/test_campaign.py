@@ -14,6 +14,7 @@ import pytest
 from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
 from uneven_planner.errors import UserError
 from uneven_planner.experiments import closed_loop as cl
+from uneven_planner.ros.domain_claim import claim_domain
 from uneven_planner.sim.terrains import make_terrain
 
 
@@ -182,6 +183,16 @@ def test_a_report_already_there_is_reused_and_only_the_rest_is_run(tmp_path):
     cl.run_campaign(str(tmp_path), courses=1, variants=('planner', 'baseline'), sensing='on',
                     runner=runner, stream=again)
     assert len(ran) == 1 and again.getvalue().count('(reused)') == 2
+
+
+def test_a_campaign_on_domains_another_run_holds_stops_before_any_run(tmp_path):
+    ran = []
+    with claim_domain(71):  # another campaign's slot 1 (jobs 2 from 70)
+        with pytest.raises(UserError, match='ROS domain 71 is in use'):
+            cl.run_campaign(str(tmp_path), courses=1, variants=('planner',), sensing='on',
+                            jobs=2, domain_base=70, stream=io.StringIO(),
+                            runner=lambda *args: ran.append(args))
+    assert ran == [] and not (tmp_path / 'runs').exists()
 
 
 @pytest.mark.slow

@@ -13,7 +13,9 @@ off, and with ``localizer`` once more as ``planner/loc``: the sim's localiser st
 the goal sent in ``map`` and "reached" judged in truth. A run's report goes to
 ``OUT/runs/KEY.json`` with its picture ``KEY.png`` as soon as it ends; a report already
 there is reused, so a stopped campaign resumes. Runs go side by side
-in ``jobs`` worker processes, each on its own ROS domain (``domain_base`` + its slot).
+in ``jobs`` worker processes, each on its own ROS domain (``domain_base`` + its slot), claimed
+machine-wide for each run (``ros.domain_claim``): a second campaign on the same domains stops
+at once with a message.
 """
 
 from __future__ import annotations
@@ -33,6 +35,7 @@ import numpy as np
 from uneven_planner.core.terrain_file import load_terrain, save_terrain
 from uneven_planner.errors import UserError
 from uneven_planner.nav.stats import percentiles
+from uneven_planner.ros.domain_claim import check_free
 from uneven_planner.sim.terrains import make_terrain, ROUGH_KINDS, SMOOTH_KINDS, STEEP_KINDS
 
 TERRAIN_SIZE = 40.0
@@ -268,6 +271,7 @@ def run_campaign(out_dir: str, courses: int = DEFAULT_COURSES,
     if not 0 <= domain_base <= 232 - jobs:
         raise UserError(f'ROS domains {domain_base}..{domain_base + jobs - 1} are not all '
                         'in 0..232')
+    check_free(range(domain_base, domain_base + jobs))  # another campaign there: say so now
     for sub in ('runs', 'terrains', 'logs'):
         os.makedirs(os.path.join(out_dir, sub), exist_ok=True)
     for c in {job.course for job in plan}:

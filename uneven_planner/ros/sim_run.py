@@ -2,9 +2,9 @@
 
 Both nodes are started as child processes (their console scripts ``husky_sim_node`` and
 ``planner_node --ros-args ...`` or, for ``SimRun.planner == 'baseline'``, ``baseline_node``;
-else ``python -m uneven_planner.ros.<node>``) on a private ROS_DOMAIN_ID (``ros_domain_id``;
-runs side by side each need their own), so they talk over real ROS 2 topics exactly as on a
-robot;
+else ``python -m uneven_planner.ros.<node>``) on a private ROS_DOMAIN_ID (``ros_domain_id``,
+claimed machine-wide for the run by ``ros.domain_claim``), so they talk over real ROS 2
+topics exactly as on a robot;
 this process only watches the topics (and records them with ``--bag``), sends the goal on
 ``goal_pose`` once the planner drives ``cmd_vel`` (it does so only after its JAX functions
 are compiled), and ends the run on reached, tipped, the planner giving the goal up
@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -29,6 +28,7 @@ import numpy as np
 from uneven_planner.errors import UserError
 from uneven_planner.nav.run_metrics import executed_tipover_deg, path_length
 from uneven_planner.nav.stats import percentiles
+from uneven_planner.ros.domain_claim import claim_domain
 
 STARTUP_TIMEOUT_S = 900.0  # wall seconds for both nodes to come up (a cold JAX compile included)
 STOP_GRACE_S = 5.0
@@ -46,10 +46,10 @@ class SimRun:
 
     ``planner`` names the node (a key of ``PLANNERS``; ``use_stability`` is passed to the
     planner only); ``planner_params`` replaces its params file. ``ros_domain_id`` None draws
-    one at random (1-200), fine for one run at a time. ``localizer`` turns on the sim's
-    localiser stand-in (10 Hz unless ``sim_overrides`` say otherwise) and the planner's
-    ``use_localizer``; the goal then goes in ``map`` (the sim's world) and "reached" means
-    at rest within ``goal_tolerance_m`` of it by the exact pose.
+    a free one (1-200); either is held for the run (``ros.domain_claim``). ``localizer``
+    turns on the sim's localiser stand-in (10 Hz unless ``sim_overrides`` say otherwise) and
+    the planner's ``use_localizer``; the goal then goes in ``map`` (the sim's world) and
+    "reached" means at rest within ``goal_tolerance_m`` of it by the exact pose.
     """
 
     terrain_file: str
@@ -145,10 +145,14 @@ def run_sim(run: SimRun) -> dict:
                             f'{terrain_file} (or within 1 m of its edge)')
     log_dir = Path(run.log_dir or os.path.join(os.getcwd(), 'sim_logs'))
     log_dir.mkdir(parents=True, exist_ok=True)
-    domain = run.ros_domain_id if run.ros_domain_id is not None else random.randint(1, 200)
+    with claim_domain(run.ros_domain_id) as domain:
+        return _run_on(run, terrain_file, log_dir, domain)
+
+
+def _run_on(run: SimRun, terrain_file: str, log_dir: Path, domain: int) -> dict:
+    """Start both nodes on ``domain`` (held by this run), watch, stop them; the report."""
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
     os.environ['ROS_DOMAIN_ID'] = env['ROS_DOMAIN_ID']
-
     sim_overrides = {'terrain_file': os.path.abspath(terrain_file),
                      'start_pose': [float(v) for v in run.start], 'use_sim_time': True}
     planner_overrides = {'use_sim_time': True}
