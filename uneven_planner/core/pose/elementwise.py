@@ -78,23 +78,28 @@ def _cross(a, b):
     return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
 
 
+def _unit_tangents(u):
+    """The three unit tangents of u (a tuple of three same-shape arrays), stacked on axis 0."""
+    return tuple(jnp.stack([jnp.full_like(u[i], float(i == k)) for k in range(3)])
+                 for i in range(3))
+
+
+def _split(columns):
+    """The three columns of a batch of tangents (a pytree with a leading axis of 3)."""
+    return [jax.tree.map(lambda c, i=i: c[i], columns) for i in range(3)]
+
+
 def _columns(fun, u):
-    """fun(u) and its three partial derivatives, by forward mode w.r.t. one scalar each."""
-    value = fun(u)
-    columns = []
-    for i in range(3):
-        def partial(a, i=i):
-            return fun(tuple(a if j == i else u[j] for j in range(3)))
-        columns.append(jax.jvp(partial, (u[i],), (jnp.ones_like(u[i]),))[1])
-    return value, columns
+    """fun(u) and its three partial derivatives, by one linearisation and batched tangents.
+
+    One linearisation rather than a JVP per column: the graph holds fun's primal once (and a
+    terrain lookup's derivative once), a third of the size to trace and compile.
+    """
+    value, linear = jax.linearize(fun, u)
+    return value, _split(jax.vmap(linear)(_unit_tangents(u)))
 
 
 def _columns_aux(fun, u):
-    """fun(u) = (value, aux) and the value's three partial derivatives (forward mode)."""
-    value, aux = fun(u)
-    columns = []
-    for i in range(3):
-        def partial(a, i=i):
-            return fun(tuple(a if j == i else u[j] for j in range(3)))[0]
-        columns.append(jax.jvp(partial, (u[i],), (jnp.ones_like(u[i]),))[1])
-    return (value, aux), columns
+    """fun(u) = (value, aux) and the value's three partial derivatives (as ``_columns``)."""
+    value, linear, aux = jax.linearize(fun, u, has_aux=True)
+    return (value, aux), _split(jax.vmap(linear)(_unit_tangents(u)))

@@ -88,11 +88,17 @@ def _one_sided(start, theta, live, iterations, tol, unrolled):
     geometry, yaw = live[1], live[4]
     dtype = geometry.radius.dtype
     ones = jnp.ones(4, dtype)
-    u = start
-    q = _below_hubs(_hubs(u, theta), geometry.radius)
-    for _ in range(iterations):
-        at = u
-        u, q, _, g, columns = _disc_step(u, q, theta, ones)
+    q = _below_hubs(_hubs(start, theta), geometry.radius)
+
+    def fit(_, carry):
+        u, q = carry[1:3]
+        new, q, _, g, columns = _disc_step(u, q, theta, ones)
+        return u, new, q, g, tuple(columns)
+
+    # Loops, not unrolled steps: each step's graph is traced and compiled once.
+    zero = jnp.zeros_like(q[0])
+    at, _, q, g, columns = jax.lax.fori_loop(0, iterations, fit,
+                                             (start, start, q, zero, (zero,) * 3))
     n = jnp.stack(_null_vector(columns))
     n = n / jnp.sqrt(jnp.sum(n * n))
     twist = jnp.sum(n * g) * (n[0] - n[1] + n[2] - n[3])
@@ -103,9 +109,12 @@ def _one_sided(start, theta, live, iterations, tol, unrolled):
         normal = tuple(tuple(_wsum(mask * columns[i] * columns[j]) for j in range(3))
                        for i in range(3))
         d = _solve3(normal, tuple(_wsum(mask * columns[i] * g) for i in range(3)))
-        v, p = tuple(at[i] - d[i] for i in range(3)), q
-        for _ in range(STANCE_ITERATIONS):
-            v, p, size, _, _ = _disc_step(v, p, theta, mask)
+        def newton(_, carry):
+            return _disc_step(carry[0], carry[1], theta, mask)[:3]
+
+        v, p, size = jax.lax.fori_loop(
+            0, STANCE_ITERATIONS, newton,
+            (tuple(at[i] - d[i] for i in range(3)), q, jnp.zeros_like(d[0])))
         v = jnp.stack(v)
         if not unrolled:
             v = _stance(jax.lax.stop_gradient(v), jax.lax.stop_gradient(p), live, mask)
