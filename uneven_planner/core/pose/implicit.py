@@ -15,7 +15,7 @@ import jax
 from jax.custom_derivatives import SymbolicZero
 import jax.numpy as jnp
 
-from uneven_planner.core.pose.elementwise import _columns_aux, _solve3, _wsum
+from uneven_planner.core.pose.elementwise import _solve3, _split, _unit_tangents, _wsum
 from uneven_planner.core.pose.forms import _disc, _GAPS, _hubs, _paper_residuals
 
 
@@ -97,15 +97,19 @@ def _stance_jvp(primals, tangents):
         return u, jnp.zeros_like(u)
     v = (u[0], u[1], u[2])
 
-    def gaps(values):
+    def gaps(w, values):
         full = list(leaves)
         for i, value in zip(active, values):
             full[i] = value
         full = treedef.unflatten(full)
-        return _disc(_hubs(v, full), full, q)[0]
+        return _disc(_hubs(w, full), full, q)[0]
 
-    _, dg = jax.jvp(gaps, ([leaves[i] for i in active],), ([dleaves[i] for i in active],))
-    (_, _), columns = _columns_aux(lambda w: _disc(_hubs(w, theta), theta, q), v)
+    # One linearisation for both J_M and dg_M / dtheta: the gaps' graph is traced once.
+    values = [leaves[i] for i in active]
+    _, linear = jax.linearize(gaps, v, values)
+    still = [jnp.zeros_like(value) for value in values]
+    columns = _split(jax.vmap(linear, in_axes=(0, None))(_unit_tangents(v), still))
+    dg = linear(tuple(jnp.zeros_like(w) for w in v), [dleaves[i] for i in active])
     normal = tuple(tuple(_wsum(mask * columns[i] * columns[j]) for j in range(3))
                    for i in range(3))
     du = _solve3(normal, tuple(_wsum(mask * columns[i] * dg) for i in range(3)))
