@@ -102,7 +102,7 @@ def test_compiles_once_per_shape(planner, hazard):
     planner.solve(hazard, _problem())
     planner.solve(other, _problem(goal=(2.0, 3.0)))
     assert planner._step.signatures() == 1
-    assert planner._rank.signatures() == 2  # the candidates, and the result alone
+    assert planner._rank.signatures() == 1  # the candidates and the result, one xi each
 
 
 def test_flat_ground_keeps_the_straight_path(planner):

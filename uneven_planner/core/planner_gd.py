@@ -17,9 +17,10 @@ xi_(t+1). Choices, measured on the generated terrains (``sim.terrains``):
   Gauss-Newton iterations (the iterates move by centimetres, so 2 reach the cold solution).
 - Starts: the straight minimum-acceleration path is a local minimum on a symmetric hill or
   pit (a small lateral shift adds roll before it removes pitch), so candidates (that path
-  bent sideways by ``detours`` metres, and the warm start) are ranked by one batched,
-  gradient-free evaluation, and the best ``starts`` of them descend side by side (the step is
-  vmapped over them). The default is one: on 36 start/goal pairs (hills, ditch, hazard,
+  bent sideways by ``detours`` metres, and the warm start) are ranked by a gradient-free
+  evaluation each (the program of one xi that also evaluates the result, so one shape
+  compiles), and the best ``starts`` of them descend side by side (the step is vmapped over
+  them). The default is one: on 36 start/goal pairs (hills, ditch, hazard,
   ridge; seeds 0-2) one start gave the same worst-case margin as two in 32, a 3.3 deg better
   one in 1 and 0.1-0.6 deg worse ones in 3, in 60% of the time.
 - Stopping: for every start, the relative cost change below ``rtol`` and the largest
@@ -203,8 +204,8 @@ class GradientPlanner:
                              'gd_step', statics)
         self._init = jax.jit(jax.vmap(self._optimizer.init))
         self._rank = Program(self._rank_impl, 'gd_rank', statics)
-        # One compiled gather (eager indexing of JAX arrays costs ms a call).
-        self._pick = jax.jit(lambda arrays, chosen: tuple(a[chosen] for a in arrays))
+        # The chosen candidates' poses in one compiled call (eager JAX ops cost ms a call).
+        self._stack = jax.jit(lambda warms: tuple(jnp.concatenate(w) for w in zip(*warms)))
 
     def _step_impl(self, xi, opt_state, terrain, warm, frame, time_scale, start_yaw):
         """Value and gradient at xi (poses warm-started), then the optimiser's xi_bar."""
@@ -259,13 +260,16 @@ class GradientPlanner:
                                                                  packed(problem, scale)))
         lower, upper = problem.lower_xy, problem.upper_xy
         starts = self.candidates(problem, b_eq, straight, warm)
-        totals, evaluation = self._rank(starts, terrain, frame, scale, yaw)
-        totals = np.array(totals)
+        # The ranking's program for a batch of one, per candidate: the final and the re-check
+        # evaluations use it too, so no second batch shape compiles (~1 ms more than one
+        # batched call on 2 cores).
+        ranked = [self._rank(start[None], terrain, frame, scale, yaw) for start in starts]
+        totals = np.array([np.asarray(total)[0] for total, _ in ranked])
         if warm is None:
             totals[-1] = np.inf  # the straight path's stand-in for the warm start
         chosen = np.argsort(totals, kind='stable')[:s.starts]
         xi = starts[chosen]
-        pose_warm = self._pick(costs.warm_start(evaluation), chosen)
+        pose_warm = self._stack([costs.warm_start(ranked[i][1]) for i in chosen])
         opt_state = self._init(xi)
         best_xi, best = xi.copy(), np.full(len(chosen), np.inf)
         previous = np.full(len(chosen), np.inf)
@@ -297,7 +301,7 @@ class GradientPlanner:
                 converged = True
                 break
         best_xi = best_xi[int(np.argmin(best))]
-        # The cold evaluation of the result: the ranking compiled for a batch of one.
+        # The cold evaluation of the result: the ranking's program.
         _, evaluation = self._rank(best_xi[None], terrain, frame, scale, yaw)
         evaluation = jax.tree.map(lambda a: np.asarray(a)[0], evaluation)
         return GDSolution(xi=best_xi, evaluation=evaluation, iterations=len(history),
