@@ -109,6 +109,7 @@ def _one_sided(start, theta, live, iterations, tol, unrolled):
         normal = tuple(tuple(_wsum(mask * columns[i] * columns[j]) for j in range(3))
                        for i in range(3))
         d = _solve3(normal, tuple(_wsum(mask * columns[i] * g) for i in range(3)))
+
         def newton(_, carry):
             return _disc_step(carry[0], carry[1], theta, mask)[:3]
 
