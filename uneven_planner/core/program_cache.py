@@ -14,7 +14,7 @@ source file of ``core``, the JAX and jaxlib versions, the backend and the x64 fl
 change to any of them is a miss, never a stale program; when a program is written, its
 entries of other code (or another JAX) are deleted, those of other configurations kept.
 Without a directory (the default, or ``configure_caches('none')``) a Program is a plain
-``jax.jit``. Every Program compiles with ``COMPILER_OPTIONS``.
+``jax.jit``. Every Program compiles with ``compiler_options()``.
 """
 
 from __future__ import annotations
@@ -38,10 +38,16 @@ CORE_ROOT = Path(__file__).resolve().parent  # every Program's code lives in cor
 _directory: Optional[Path] = None
 _source_digest: Optional[str] = None
 counts = {'loaded': 0, 'traced': 0}  # signatures loaded from disk / traced, this process
-# XLA options of every Program's compile. XLA's CPU fusion emitters (MLIR) took twice as
-# long as the LLVM ones to compile the GD step and ranking (8.6 s vs 15 s CPU for the step)
-# for run times no faster on these 2 cores.
-COMPILER_OPTIONS = {'xla_cpu_use_fusion_emitters': False}
+
+
+def compiler_options() -> dict:
+    """XLA options of every Program's compile, for the default backend.
+
+    On the CPU, XLA's fusion emitters (MLIR) took twice as long as the LLVM ones to compile
+    the GD step and ranking (15 s against 8.6 s of CPU for the step) for run times no faster
+    on these 2 cores. Other backends keep XLA's defaults (not measured).
+    """
+    return {'xla_cpu_use_fusion_emitters': False} if jax.default_backend() == 'cpu' else {}
 
 
 def configure_caches(setting: str) -> Optional[Path]:
@@ -106,7 +112,7 @@ class Program:
     def __init__(self, fn: Callable[..., Any], name: str, statics: Any = ()) -> None:
         """Wrap ``fn``; ``name`` names its files, ``statics`` what it closes over."""
         self._fn = fn
-        self._jitted = jax.jit(fn, compiler_options=COMPILER_OPTIONS)
+        self._jitted = jax.jit(fn, compiler_options=compiler_options())
         self._name = name
         self._statics = _digest(statics)
         self._calls: dict[Any, tuple[Callable[..., Any], Any]] = {}
@@ -140,7 +146,7 @@ class Program:
                 stored = pickle.load(file)
             exported = export.deserialize(stored['exported'])
             counts['loaded'] += 1
-            return jax.jit(exported.call, compiler_options=COMPILER_OPTIONS), stored['out_tree']
+            return jax.jit(exported.call, compiler_options=compiler_options()), stored['out_tree']
         except FileNotFoundError:
             reason = 'no exported program for this code, configuration and shapes'
         except Exception as error:  # noqa: B902 - an unreadable entry is traced again
@@ -157,7 +163,7 @@ class Program:
         exported = export.export(jax.jit(flat))(*avals)
         _write(path, {'exported': exported.serialize(), 'out_tree': out_tree[0]},
                self._name, code[:16])
-        return jax.jit(exported.call, compiler_options=COMPILER_OPTIONS), out_tree[0]
+        return jax.jit(exported.call, compiler_options=compiler_options()), out_tree[0]
 
 
 def _aval_key(leaf: Any) -> tuple:
