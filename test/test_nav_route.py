@@ -127,6 +127,28 @@ def test_progress_is_judged_on_the_latest_route():
     assert monitor.update(9.5, np.array([1.1, 0.0]), longer) == 'give_up'
 
 
+def test_a_route_flipping_between_two_ways_round_is_no_progress_along_each_in_turn():
+    monitor = ProgressMonitor(stuck_time_s=5.0, min_progress_m=0.3, recoveries=0)
+    goal = np.array([10.0, 0.0])
+
+    def way(waypoint):  # the route round one end of a ridge across x = 0
+        waypoint = np.asarray(waypoint, dtype=float)
+        return lambda points: (np.hypot(*(np.asarray(points) - waypoint).T)
+                               + float(np.hypot(*(goal - waypoint))))
+
+    north, south = way((0.0, 5.0)), way((0.0, -5.0))
+    drive = [((0.0, y), north) for y in (0.0, 1.0, 2.0, 3.0)]
+    drive += [((0.0, y), south) for y in (1.0, -1.0, -2.0, -3.0)]  # new ground south
+    verdicts = [monitor.update(float(t), np.array(xy), route) for t, (xy, route) in
+                enumerate(drive)]
+    assert verdicts == ['ok'] * 8
+    back_and_forth = [((0.0, y), north) for y in (-1.0, 1.0, 3.0)]
+    back_and_forth += [((0.0, y), south) for y in (1.0, -1.0, -3.0)]
+    verdicts = [monitor.update(float(t), np.array(xy), route) for t, (xy, route) in
+                enumerate(back_and_forth, start=8)]
+    assert verdicts == ['ok'] * 5 + ['give_up']  # nothing new since t = 7: 13 - 7 > 5 s
+
+
 def test_the_route_keeps_off_hidden_drops_the_heights_do_not_show():
     # Level ground, but a hidden drop found across the way: the route goes round it.
     drop = np.column_stack([np.full(61, 2.0), np.linspace(-6.0, 6.0, 61)])
