@@ -33,6 +33,7 @@ from uneven_planner.nav.cloud_codec import decode_xyz, encode_xyz
 from uneven_planner.nav.local_map import RollingMap
 from uneven_planner.nav.route import route_field
 from uneven_planner.nav.transforms import transform_points
+from uneven_planner.ros.domain_claim import claim_domain
 from uneven_planner.sim.terrains import make_terrain
 
 PLAN_QUERY = Query(start=(-3.5, 0.0), goal=(3.5, 0.0), center=(0.0, 0.0))
@@ -205,8 +206,7 @@ def bench_startup() -> dict:
     """
     from uneven_planner.core.terrain_file import save_terrain
     out = {}
-    domain_id = 200 + os.getpid() % 30
-    with tempfile.TemporaryDirectory(prefix='uneven_bench_') as work:
+    with claim_domain() as domain_id, tempfile.TemporaryDirectory(prefix='uneven_bench_') as work:
         work = Path(work)
         out['ready_cold_s'] = _ready_s(work / 'node', work / 'cold.log', domain_id)
         out['ready_from_cache_s'] = _ready_s(work / 'node', work / 'cached.log', domain_id)

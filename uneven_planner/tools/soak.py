@@ -22,7 +22,6 @@ import json
 import math
 import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -35,6 +34,7 @@ import numpy as np
 from uneven_planner.core.terrain_file import TerrainGrid
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.stats import percentiles
+from uneven_planner.ros.domain_claim import claim_domain
 from uneven_planner.sim.terrains import make_terrain
 
 # A cold start compiles every JAX function: 110-140 s on these 2 cores, and past 300 s with a
@@ -343,8 +343,7 @@ def run_soak(duration_s: float = 60.0, points: int = 100_000, rate_hz: float = 1
     if log_path is None:
         handle, log_path = tempfile.mkstemp(prefix='soak_planner_node_', suffix='.log')
         os.close(handle)
-    domain = random.randint(1, 200)
-    with ros_domain(str(domain)):
+    with claim_domain() as domain, ros_domain(str(domain)):
         grid = make_terrain('hills', seed=3, size=30.0, resolution=0.05)
         start = (GOALS[0][0], GOALS[0][1], math.atan2(GOALS[1][1] - GOALS[0][1],
                                                       GOALS[1][0] - GOALS[0][0]))
