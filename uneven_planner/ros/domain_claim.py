@@ -1,13 +1,13 @@
 """ROS domains claimed machine-wide, so that two runs on one machine never share one.
 
 ``uneven-planner sim`` and the campaign's runs each put a simulator and a planner on a private
-ROS_DOMAIN_ID, as ``soak`` and ``bench``'s start-up figures do a planner_node. Two runs on one domain exchange odometry, clouds and commands: a planner then
-drives on the other run's robot (seen: two campaigns started together on the default
-``--domain-base`` timed out on courses each reaches alone, and one crashed on the mixed
-ground-truth track). A claim is an exclusive ``flock`` on one file per domain in the temporary
-directory, held while the run lasts; the kernel drops it when the holder exits, however it
-ends, so a killed run leaves no stale claim. Runs of other software on the same domains are
-not seen.
+ROS_DOMAIN_ID, as ``soak`` and ``bench``'s start-up figures do a planner_node. Two runs on
+one domain exchange odometry, clouds and commands: a planner then drives on the other run's
+robot (seen: two campaigns started together on the default ``--domain-base`` timed out on
+courses each reaches alone, and one crashed on the mixed ground-truth track). A claim is an
+exclusive ``flock`` on one file per domain in the temporary directory, held while the run
+lasts; the kernel drops it when the holder exits, however it ends, so a killed run leaves no
+stale claim. Runs of other software on the same domains are not seen.
 """
 
 from __future__ import annotations
