@@ -66,7 +66,7 @@ class SimMonitor(Node):
         self.planner_outcome: Optional[str] = None  # a terminal status of the planner
         self.planner_message = ''
         self._planner_ready = False
-        self.attitude_sources: set[str] = set()  # z, roll, pitch sources once a goal is out
+        self.attitude_sources: set[str] = set()  # z, roll, pitch sources once a plan is out
         self._plans: list[dict] = []
         self._plan_count = 0
         self._clock = 0.0
@@ -172,7 +172,9 @@ class SimMonitor(Node):
                 self.planner_outcome = reason
                 self.planner_message = status.message
             self._planner_ready = self._planner_ready or values.get('ready') == 'true'
-            if (self._goal_msg is not None and values.get('ready') == 'true'
+            # From the goal's first plan on: before it nothing was commanded, and the source
+            # may still be 'level' for the few ms between activation and the first IMU sample.
+            if (self._goal_msg is not None and self._plans and values.get('ready') == 'true'
                     and values.get('attitude_source', 'none') != 'none'):
                 self.attitude_sources.add(values['attitude_source'])
             cycle = values.get('cycle')
