@@ -42,9 +42,26 @@ def test_steep_courses_cross_the_hazard_along_the_way_and_end_on_the_moat_island
     for kind in cl.COURSE_SETS['steep']:
         assert len({c.seed for c in courses if c.kind == kind}) >= 2
     assert 0 not in {c.seed for c in courses}
+    moved = []
     for c in courses:
-        assert c.start[1] == 0.0 and c.start[2] == 0.0 and c.start[0] < 0.0  # facing +x
-        assert c.goal == ((0.0, 0.0) if c.kind == 'moat' else (-c.start[0], 0.0))
+        half = 0.5 * cl.course_length(c.index)
+        terrain = cl.course_terrain(c.kind, c.seed)
+        ends = [(-half, 0.0)] + ([] if c.kind == 'moat' else [(half, 0.0)])
+        for nominal, end in zip(ends, (c.start[:2], c.goal)):
+            # An end stays on the way unless the way's end is no place to stand (a boulder
+            # under the wheels, an embankment's face); then it is the nearest place that is.
+            assert cl.standable(terrain, end)
+            assert (tuple(end) == nominal) == cl.standable(terrain, nominal)
+            assert math.dist(end, nominal) <= cl.END_MAX_SHIFT_M
+            if tuple(end) != nominal:
+                moved.append(c.name)
+        assert c.goal == (0.0, 0.0) if c.kind == 'moat' else c.goal[0] > 0.0 > c.start[0]
+        assert math.isclose(c.start[2], math.atan2(c.goal[1] - c.start[1],
+                                                   c.goal[0] - c.start[0]), abs_tol=1e-9)
+    # The starts the generators put on a hazard (measured 2026-12-21: 25-27 deg of pitch on a
+    # boulder, 31-33 deg of roll on an embankment's face); every other end is on the way.
+    assert moved == ['10_boulders_2', '12_embankment_3', '16_boulders_3', '18_embankment_4',
+                     '22_boulders_4'], moved
     jobs = cl.campaign_jobs(1, ('planner', 'no_cb'), 'on', kinds='steep')
     assert [j.key for j in jobs] == ['00_embankment_1__planner', '00_embankment_1__no_cb']
     assert cl.VARIANTS['no_cb'][2] == {'w_clearance': 0.0}
@@ -217,3 +234,15 @@ def test_one_short_baseline_course_in_the_sim_writes_its_report_and_picture(tmp_
     assert saved['straight_m'] == 6.0 and saved['outcome'] == row['outcome']
     assert saved['final_distance_m'] == row['final_distance_m']
     assert (tmp_path / 'runs' / (job.key + '.png')).stat().st_size > 10_000
+
+
+@pytest.mark.parametrize('slope_deg, bump_m, expected', [
+    (0.0, 0.0, True), (14.0, 0.0, True), (16.0, 0.0, False), (5.0, 0.1, True),
+    (5.0, 0.2, False)])
+def test_a_course_end_is_standable_on_a_plane_up_to_its_slope_and_bumps_below_the_belly(
+        slope_deg, bump_m, expected):
+    coords = np.arange(-20, 21) * 0.1
+    gx, gy = np.meshgrid(coords, coords)
+    heights = (np.tan(np.radians(slope_deg)) * (0.6 * gx + 0.8 * gy)
+               + bump_m * np.clip(1.0 - np.hypot(gx - 0.1, gy) / 0.3, 0.0, None))
+    assert cl.standable(TerrainGrid.centered(heights, 0.1), (0.0, 0.0)) == expected

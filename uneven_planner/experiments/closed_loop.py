@@ -5,7 +5,10 @@ Course i of the default set runs on a generated 40 m terrain of kind ``CAMPAIGN_
 campaign never uses it), from a start to a goal ``course_length(i)`` metres apart (10 to 28 m)
 along a seeded direction through the middle, the robot facing the goal. The ``steep`` set
 (``kinds='steep'``) takes ``STEEP_KINDS[i % 6]``, seed ``1 + i // 6``, along the way (the x
-axis) across the hazard, and for the closed ``moat`` to the goal on its island at the origin.
+axis) across the hazard, and for the closed ``moat`` to the goal on its island at the origin;
+a steep course's ends stand on standable ground (``standable``): where the way's end lies on a
+hazard (a boulder under the wheels, an embankment's face), the end moves to the nearest
+standable point of a 0.5 m grid round it, and the robot still faces the goal.
 Each course is run with every variant (``VARIANTS``: the planner, the planner without the
 stability cost, the planner without the body-clearance cost, the paper's models, the costmap
 baseline), with the sim's sensing noise on (``noise_seed`` = course index) and/or
@@ -22,6 +25,7 @@ from __future__ import annotations
 
 from concurrent.futures import as_completed, ProcessPoolExecutor
 from dataclasses import dataclass
+from functools import lru_cache
 import json
 import math
 import multiprocessing
@@ -32,7 +36,7 @@ from typing import Callable, IO, Optional
 
 import numpy as np
 
-from uneven_planner.core.terrain_file import load_terrain, save_terrain
+from uneven_planner.core.terrain_file import load_terrain, save_terrain, TerrainGrid
 from uneven_planner.errors import UserError
 from uneven_planner.nav.stats import percentiles
 from uneven_planner.ros.domain_claim import check_free
@@ -44,6 +48,11 @@ COURSE_SETS = {'default': CAMPAIGN_KINDS, 'steep': STEEP_KINDS}
 COURSE_LENGTHS = (10.0, 15.0, 20.0, 12.0, 18.0, 28.0)
 DEFAULT_COURSES = 24
 DOMAIN_BASE = 60
+# A course's end is standable where the ground within END_RADIUS_M (half the diagonal of the
+# Husky's footprint) fits a plane within END_MAX_RELIEF_M (the belly's clearance) no
+# steeper than END_MAX_SLOPE_DEG (the steep kinds' ways round).
+END_RADIUS_M, END_MAX_RELIEF_M, END_MAX_SLOPE_DEG = 0.6, 0.13, 15.0
+END_STEP_M, END_MAX_SHIFT_M = 0.5, 4.0
 # name -> (driving node, use_stability, planner parameter overrides)
 VARIANTS = {
     'planner': ('planner', True, {}),
@@ -127,11 +136,43 @@ def course(index: int, kinds: str = 'default') -> Course:
     seed = 1 + index // len(chosen)
     half = 0.5 * course_length(index)  # at most 14 m: both ends >= 6 m inside the 40 m terrain
     if kinds == 'steep':  # along the way, across the hazard; the moat's goal is its island
-        goal = (0.0, 0.0) if kind == 'moat' else (half, 0.0)
-        return Course(index, kind, seed, (-half, 0.0, 0.0), goal)
+        goal = (0.0, 0.0) if kind == 'moat' else _standable_end(kind, seed, (half, 0.0))
+        start = _standable_end(kind, seed, (-half, 0.0))
+        yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
+        return Course(index, kind, seed, (*start, yaw), goal)
     angle = float(np.random.default_rng([index, 9]).uniform(-math.pi, math.pi))
     dx, dy = half * math.cos(angle), half * math.sin(angle)
     return Course(index, kind, seed, (-dx, -dy, angle), (dx, dy))
+
+
+def standable(terrain: TerrainGrid, xy: tuple[float, float]) -> bool:
+    """Tell whether the Husky can stand at ``xy``: a plane fits the ground round it (END_*)."""
+    points = np.asarray(terrain.points_in_disc(xy, END_RADIUS_M))
+    design = np.column_stack([points[:, :2] - np.asarray(xy), np.ones(len(points))])
+    coef = np.linalg.lstsq(design, points[:, 2], rcond=None)[0]
+    slope_deg = math.degrees(math.atan(math.hypot(coef[0], coef[1])))
+    return slope_deg <= END_MAX_SLOPE_DEG and np.ptp(points[:, 2] - design @ coef) \
+        <= END_MAX_RELIEF_M
+
+
+@lru_cache(maxsize=None)
+def course_terrain(kind: str, seed: int) -> TerrainGrid:
+    """Return the campaign's terrain of ``kind`` and ``seed`` (generated once a process)."""
+    return make_terrain(kind, seed, size=TERRAIN_SIZE)
+
+
+def _standable_end(kind: str, seed: int, xy: tuple[float, float]) -> tuple[float, float]:
+    """Return the standable point nearest ``xy`` on a END_STEP_M grid round it."""
+    terrain = course_terrain(kind, seed)
+    n = int(END_MAX_SHIFT_M / END_STEP_M)
+    offsets = sorted(((i * END_STEP_M, j * END_STEP_M) for i in range(-n, n + 1)
+                      for j in range(-n, n + 1)), key=lambda o: (math.hypot(*o), o))
+    for dx, dy in offsets:
+        point = (xy[0] + dx, xy[1] + dy)
+        if math.hypot(dx, dy) <= END_MAX_SHIFT_M and standable(terrain, point):
+            return point
+    raise UserError(f'no standable ground within {END_MAX_SHIFT_M:g} m of {xy} on {kind} '
+                    f'seed {seed}')
 
 
 def campaign_jobs(courses: int, variants: tuple[str, ...], sensing: str,
@@ -276,8 +317,7 @@ def run_campaign(out_dir: str, courses: int = DEFAULT_COURSES,
         os.makedirs(os.path.join(out_dir, sub), exist_ok=True)
     for c in {job.course for job in plan}:
         if not os.path.exists(_terrain_path(out_dir, c)):
-            save_terrain(_terrain_path(out_dir, c), make_terrain(c.kind, c.seed,
-                                                                 size=TERRAIN_SIZE))
+            save_terrain(_terrain_path(out_dir, c), course_terrain(c.kind, c.seed))
     rows: dict[str, dict] = {}
     todo = []
     for job in plan:

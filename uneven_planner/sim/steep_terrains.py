@@ -112,21 +112,28 @@ def _trench(rng, gx, gy, res):
 def _boulders(rng, gx, gy, res):
     ground = shapes.rolling(rng, gx, gy, res, 2.0)
     rocks = np.zeros_like(gx)
-    placed: list[tuple[float, float, float]] = []
-    wanted = int(np.ptp(gx) * np.ptp(gy) / 6.0)
-    tries = 0
-    while len(placed) < wanted and tries < 50 * wanted:
+    (x_min, x_max), (y_min, y_max) = (gx.min(), gx.max()), (gy.min(), gy.max())
+    wanted = int((x_max - x_min) * (y_max - y_min) / 6.0)
+    placed = np.zeros((wanted, 3))  # x, y, radius of the boulders placed so far
+    count = tries = 0
+    while count < wanted and tries < 50 * wanted:
         tries += 1
-        if placed:
-            cx, cy = rng.uniform(gx.min(), gx.max()), rng.uniform(gy.min(), gy.max())
+        if count:
+            cx, cy = rng.uniform(x_min, x_max), rng.uniform(y_min, y_max)
         else:  # the first one on the way, midway
             cx, cy = rng.uniform(-2.0, 2.0), rng.uniform(-0.2, 0.2)
         radius = 0.5 * rng.uniform(0.5, 1.2)
-        if any(math.hypot(cx - px, cy - py) < radius + pr + 1.2 for px, py, pr in placed):
+        px, py, pr = placed[:count].T
+        if np.any(np.hypot(cx - px, cy - py) < radius + pr + 1.2):
             continue
-        placed.append((cx, cy, radius))
-        cap = 1.0 - ((gx - cx) ** 2 + (gy - cy) ** 2) / radius ** 2
-        rocks = np.maximum(rocks, rng.uniform(0.15, 0.4) * np.sqrt(np.clip(cap, 0.0, None)))
+        placed[count] = cx, cy, radius
+        count += 1
+        rows = np.flatnonzero(np.abs(gy[:, 0] - cy) <= radius)  # the cap's window only
+        cols = np.flatnonzero(np.abs(gx[0] - cx) <= radius)
+        window = np.ix_(rows, cols)
+        cap = 1.0 - ((gx[window] - cx) ** 2 + (gy[window] - cy) ** 2) / radius ** 2
+        height = rng.uniform(0.15, 0.4)
+        rocks[window] = np.maximum(rocks[window], height * np.sqrt(np.clip(cap, 0.0, None)))
     return ground + rocks
 
 
