@@ -78,5 +78,8 @@ def test_two_d_odometry_and_imu_reach_the_goal_with_true_margins(tmp_path):
     # 330-400 matched a plan point within the radius in two runs.
     assert len(errors) >= 0.35 * len(report['executed']['t']), len(errors)
     assert np.all(np.median(errors, axis=0) <= 0.5), np.median(errors, axis=0)
-    assert np.all(np.percentile(errors, 95, axis=0) <= 1.0), np.percentile(errors, 95, axis=0)
+    # p95: 0.31-0.51 deg on an idle machine; 1.47 / 0.93 / 0.94 with two campaigns beside it
+    # (2026-12-21: late plans, the robot off them by up to the matching radius on a rolling
+    # slope). The odometry's zeros taken give 6.6 deg of roll at p95: 2 deg tells them apart.
+    assert np.all(np.percentile(errors, 95, axis=0) <= 2.0), np.percentile(errors, 95, axis=0)
     assert _processes_mentioning(str(terrain)) == []
