@@ -11,9 +11,9 @@ from dataclasses import dataclass, replace
 import datetime
 import math
 from pathlib import Path
-import random
 from typing import Callable, Optional
 
+from claimed_domains import free_domain
 import numpy as np
 import pytest
 from sensor_msgs.msg import PointField
@@ -43,7 +43,7 @@ def _grid():
 def harness(tmp_path_factory):
     log_path = tmp_path_factory.mktemp('bad_inputs') / 'planner_node.log'
     with running_planner(log_path, ['tracking.v_max:=0.3', 'replan_period_s:=1.0'],
-                         lambda: PlannerHarness(_grid(), START), random.randint(1, 200),
+                         lambda: PlannerHarness(_grid(), START), free_domain(),
                          READY_TIMEOUT_S) as h:
         h.send_goal(GOAL)
         assert h.spin(90.0, until=lambda: h.last_diag().get('status') == 'ok'

@@ -6,12 +6,12 @@ running), publishes a path and drives the simulated Husky to the goal, reporting
 
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
 import time
 
+from claimed_domains import free_domain
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
@@ -66,7 +66,7 @@ def _stop(process):
 @pytest.fixture
 def run(tmp_path):
     save_terrain(tmp_path / 'flat.npz', TerrainGrid.centered(np.zeros((121, 121)), 0.1))
-    domain = random.randint(1, 200)
+    domain = free_domain()
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain), PYTHONUNBUFFERED='1')
     log = open(tmp_path / 'nodes.log', 'w')
     config = os.path.join(REPO, 'config')
@@ -146,7 +146,7 @@ def test_help_and_a_bad_parameter_are_one_line_answers(capsys):
     result = subprocess.run(
         [sys.executable, '-m', 'uneven_planner.ros.baseline_node', '--ros-args', '-p',
          'costmap.max_slope_deg:=0.0'], capture_output=True, text=True, timeout=60,
-        env=dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 200))))
+        env=dict(os.environ, ROS_DOMAIN_ID=str(free_domain())))
     assert result.returncode == 1
     assert 'costmap.max_slope_deg' in result.stderr.strip().splitlines()[-1]
 

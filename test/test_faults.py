@@ -6,8 +6,8 @@ restart it: the robot drives on towards the goal. Kill the sim: the planner comm
 """
 
 import math
-import random
 
+from claimed_domains import free_domain
 from diagnostic_msgs.msg import DiagnosticArray
 import pytest
 
@@ -67,7 +67,7 @@ class Watch:
 def test_kill_and_restart_planner_then_sim(tmp_path):
     terrain = tmp_path / 'hills.npz'
     save_terrain(terrain, make_terrain('hills', seed=4, size=24.0))
-    domain = random.randint(1, 200)
+    domain = free_domain()
     with ros_domain(str(domain)):
         sim_args = [f'terrain_file:={terrain}', 'start_pose:=[%r,%r,%r]' % START]
         planner_args = ['use_sim_time:=true']

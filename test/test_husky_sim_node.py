@@ -3,12 +3,12 @@
 import collections
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
 import time
 
+from claimed_domains import free_domain
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped
 from nav_msgs.msg import Odometry
@@ -60,7 +60,7 @@ class SimProcess:
     """The node under test plus a probe node in this process, on one random domain."""
 
     def __init__(self, log_path, terrain_path, *params):
-        self.domain = random.randint(1, 200)
+        self.domain = free_domain()
         os.environ['ROS_DOMAIN_ID'] = str(self.domain)
         env = dict(os.environ, PYTHONUNBUFFERED='1')
         args = ['-p', f'terrain_file:={terrain_path}', '-p', 'start_pose:=[0.0, 0.0, 0.0]',
@@ -448,7 +448,7 @@ def test_two_d_odometry_and_a_raw_imu_on_a_side_slope(tmp_path):
 
 
 def _run(*args, timeout=60):
-    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 200)))
+    env = dict(os.environ, ROS_DOMAIN_ID=str(free_domain()))
     return subprocess.run([sys.executable, '-m', 'uneven_planner.ros.husky_sim_node', *args],
                           env=env, capture_output=True, text=True, timeout=timeout)
 

@@ -11,9 +11,9 @@ import ast
 import importlib.util
 import os
 import pathlib
-import random
 import re
 
+from claimed_domains import free_domain
 import pytest
 import yaml
 
@@ -155,7 +155,7 @@ def node_factory(monkeypatch):
     def make(args):
         context = rclpy.Context()
         rclpy.init(args=['planner_node'] + args, context=context,
-                   domain_id=int(os.environ.get('ROS_DOMAIN_ID') or random.randint(1, 200)))
+                   domain_id=int(os.environ.get('ROS_DOMAIN_ID') or free_domain()))
         node = PlannerNode(context=context)
         made.append((node, context))
         return node

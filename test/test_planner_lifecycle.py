@@ -24,6 +24,7 @@ import subprocess
 import sys
 import time
 
+from claimed_domains import free_domain
 from lifecycle_msgs.msg import Transition
 from lifecycle_msgs.srv import ChangeState, GetState
 import pytest
@@ -81,7 +82,7 @@ class SimClockHarness(PlannerHarness):
 
 @pytest.mark.slow
 def test_lifecycle_over_services_clock_jumps_and_sim_time(tmp_path):
-    domain = random.randint(1, 200)
+    domain = free_domain()
     with ros_domain(str(domain)):
         log_path = tmp_path / 'planner_node.log'
         log = open(log_path, 'wb')
@@ -234,7 +235,7 @@ class StandInChild:
 @contextmanager
 def stand_in(tmp_path, mode, overrides=()):
     """Yield (harness, child, log path) on a private domain; kill the child at the end."""
-    domain = random.randint(1, 200)
+    domain = free_domain()
     with ros_domain(str(domain)):
         log_path = tmp_path / f'planner_node_{mode}_{random.randint(0, 10**6)}.log'
         log = open(log_path, 'wb')

@@ -9,12 +9,12 @@ through ~/stop (topic and service) and end the node with SIGTERM.
 
 import math
 import os
-import random
 import signal
 import subprocess
 import sys
 import time
 
+from claimed_domains import free_domain
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
@@ -180,7 +180,7 @@ def _node_command(*overrides):
 
 @pytest.fixture(scope='module')
 def harness(tmp_path_factory):
-    domain = str(random.randint(1, 200))
+    domain = str(free_domain())
     with ros_domain(domain):
         log = tmp_path_factory.mktemp('planner_node') / 'planner_node.log'
         root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -546,7 +546,7 @@ def test_help_and_bad_arguments():
                          ('map_reduce:=median', 'map_reduce must be one of mean, max')):
         done = subprocess.run(module + ['--ros-args', '-p', value], cwd=root, timeout=120,
                               capture_output=True, text=True,
-                              env=dict(os.environ, ROS_DOMAIN_ID=str(random.randint(1, 200))))
+                              env=dict(os.environ, ROS_DOMAIN_ID=str(free_domain())))
         assert done.returncode == 1 and words in done.stderr, done.stderr
         assert 'Traceback' not in done.stderr + done.stdout
 

@@ -6,8 +6,8 @@ real messages, so this checks the shell only; the closed loop is test_closed_loo
 """
 
 import math
-import random
 
+from claimed_domains import free_domain
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
@@ -19,7 +19,7 @@ from uneven_planner.ros.planner_node import PlannerNode, SUCCESS
 def context(monkeypatch):
     monkeypatch.setattr(PlannerNode, '_compile', lambda self, planner, attitude, settings: True)
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=random.randint(1, 200))
+    rclpy.init(context=context, domain_id=free_domain())
     yield context
     rclpy.shutdown(context=context)
 

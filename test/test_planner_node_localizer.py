@@ -10,8 +10,8 @@ stops at the goal in truth; a silent localiser turns 'stale' and the last map ->
 """
 
 import math
-import random
 
+from claimed_domains import free_domain
 import numpy as np
 import pytest
 
@@ -88,7 +88,7 @@ def harness(tmp_path):
                          ['use_localizer:=true', 'localizer_timeout_s:=1.0',
                           'localizer_window_s:=1.0', 'replan_period_s:=0.5',
                           f'goal_tolerance:={TOLERANCE}'],
-                         lambda: DriftingHarness(grid, START), random.randint(150, 199),
+                         lambda: DriftingHarness(grid, START), free_domain(range(150, 200)),
                          READY_TIMEOUT_S) as h:
         yield h
 

@@ -7,9 +7,9 @@ user's RViz.
 
 from importlib.resources import files
 import os
-import random
 import re
 
+from claimed_domains import free_domain
 import pytest
 import rclpy
 import yaml
@@ -47,7 +47,7 @@ def endpoints():
     from uneven_planner.ros.husky_sim_node import HuskySimNode
     from uneven_planner.ros.planner_node import PlannerNode, SUCCESS
     context = rclpy.Context()
-    rclpy.init(context=context, domain_id=random.randint(1, 200))
+    rclpy.init(context=context, domain_id=free_domain())
     nodes = []
     patch = pytest.MonkeyPatch()
     patch.setattr(PlannerNode, '_compile', lambda self, planner, attitude, settings: True)
