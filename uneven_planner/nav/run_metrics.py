@@ -18,13 +18,18 @@ from uneven_planner.nav.transforms import rotation_matrix
 
 def planar_acceleration(t: np.ndarray, vx: np.ndarray, vy: np.ndarray,
                         window_s: float = 0.5) -> np.ndarray:
-    """(K, 3) world acceleration from velocity samples: a central difference over a window."""
+    """(K, 3) world acceleration from velocity samples: a central difference over a window.
+
+    Times are expected in order; where they are not (a restarted simulator's clock) the
+    window's ends are still samples of the track, and a window that does not span forward in
+    time gives zero.
+    """
     t = np.asarray(t, dtype=float)
     acc = np.zeros((len(t), 3))
     if len(t) < 2:
         return acc
     half = window_s / 2.0
-    lo = np.searchsorted(t, t - half, side='left')
+    lo = np.clip(np.searchsorted(t, t - half, side='left'), 0, len(t) - 1)
     hi = np.clip(np.searchsorted(t, t + half, side='right') - 1, 0, len(t) - 1)
     span = t[hi] - t[lo]
     ok = span > 1e-6
