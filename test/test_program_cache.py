@@ -107,3 +107,14 @@ def test_without_a_directory_it_is_plain_jit(monkeypatch, tmp_path):
     np.testing.assert_array_equal(out['sum'], 3.0 * np.ones(3))
     assert program_cache.counts == {'loaded': 0, 'traced': 0} and program.signatures() == 1
     assert not list(tmp_path.iterdir())
+
+
+def test_a_new_program_loads_its_configurations_entries_in_the_background(programs):
+    Program(_double, 'double', statics=(1,))(np.ones(3), np.ones(3))
+    Program(_double, 'double', statics=(1,))(np.ones(4), np.ones(4))
+    Program(_double, 'double', statics=(2,))(np.ones(3), np.ones(3))  # another configuration
+    program = Program(_double, 'double', statics=(1,))
+    assert len(program._pending) == 2  # both shapes of its configuration, loading already
+    out = program(np.ones(4), np.ones(4))
+    np.testing.assert_array_equal(out['sum'], 3.0 * np.ones(4))
+    assert program_cache.counts == {'loaded': 1, 'traced': 3} and len(program._pending) == 1

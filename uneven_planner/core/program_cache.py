@@ -6,7 +6,10 @@ cache only skips XLA's compile. A :class:`Program` also skips the tracing: on it
 for an input signature it looks for the StableHLO that an earlier process exported for that
 signature and loads it; only a missing entry is traced (and logged, with the reason) and
 written for the next start. XLA then compiles the loaded module, from the persistent cache
-when it holds it.
+when it holds it. A Program made while a directory is set starts loading and compiling its
+configuration's entries at once, two at a time on background threads, so that the programs
+of a planner load side by side while the process goes on (imports, the node, the first
+calls).
 
 An entry's key holds the function's name, what it closes over (``statics``: configuration
 values and arrays), the input signature (tree structure, shapes, dtypes, weak types), every
@@ -19,6 +22,7 @@ Without a directory (the default, or ``configure_caches('none')``) a Program is 
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 import hashlib
 import logging
 from pathlib import Path
@@ -37,6 +41,8 @@ CORE_ROOT = Path(__file__).resolve().parent  # every Program's code lives in cor
 
 _directory: Optional[Path] = None
 _source_digest: Optional[str] = None
+_loader: Optional[ThreadPoolExecutor] = None  # background loads, made on first use
+LOAD_THREADS = 2
 counts = {'loaded': 0, 'traced': 0}  # signatures loaded from disk / traced, this process
 
 
@@ -116,6 +122,12 @@ class Program:
         self._name = name
         self._statics = _digest(statics)
         self._calls: dict[Any, tuple[Callable[..., Any], Any]] = {}
+        self._pending: dict[Path, Future] = {}  # entries loading in the background
+        if _directory is not None:
+            global _loader
+            _loader = _loader or ThreadPoolExecutor(LOAD_THREADS, 'program_cache')
+            for path in sorted(_directory.glob(f'{self._prefix()}-*{SUFFIX}')):
+                self._pending[path] = _loader.submit(_load, path)
 
     def __call__(self, *args: Any) -> Any:
         """Run the program for these arguments (tracing or loading it on a new signature)."""
@@ -135,18 +147,21 @@ class Program:
         """How many input signatures this Program has been traced or loaded for."""
         return len(self._calls) if _directory is not None else self._jitted._cache_size()
 
-    def _load_or_export(self, treedef: Any, avals: tuple) -> tuple[Callable[..., Any], Any]:
-        """(jitted call of the exported program, output tree) for one input signature."""
+    def _prefix(self) -> str:
+        """The start of this Program's entry names: its name, the code's and statics' keys."""
         code = hashlib.sha256(f'{_package_digest()} {_environment()}'.encode()).hexdigest()
+        return f'{self._name}-{code[:16]}-{self._statics[:16]}'
+
+    def _load_or_export(self, treedef: Any, avals: tuple) -> tuple[Callable[..., Any], Any]:
+        """(compiled call of the exported program, output tree) for one input signature."""
         shapes = [(a.shape, str(a.dtype), a.weak_type) for a in avals]
         signature = _digest((self._statics, str(treedef), shapes))
-        path = _directory / f'{self._name}-{code[:16]}-{signature[:16]}{SUFFIX}'
+        path = _directory / f'{self._prefix()}-{signature[:16]}{SUFFIX}'
+        pending = self._pending.pop(path, None)
         try:
-            with open(path, 'rb') as file:
-                stored = pickle.load(file)
-            exported = export.deserialize(stored['exported'])
+            loaded = _load(path) if pending is None else pending.result()
             counts['loaded'] += 1
-            return jax.jit(exported.call, compiler_options=compiler_options()), stored['out_tree']
+            return loaded
         except FileNotFoundError:
             reason = 'no exported program for this code, configuration and shapes'
         except Exception as error:  # noqa: B902 - an unreadable entry is traced again
@@ -162,8 +177,21 @@ class Program:
 
         exported = export.export(jax.jit(flat))(*avals)
         _write(path, {'exported': exported.serialize(), 'out_tree': out_tree[0]},
-               self._name, code[:16])
-        return jax.jit(exported.call, compiler_options=compiler_options()), out_tree[0]
+               self._name, path.name.split('-')[1])
+        return _compiled(exported), out_tree[0]
+
+
+def _compiled(exported: export.Exported) -> Callable[..., Any]:
+    """The exported program compiled for its input signature (the persistent cache's, if held)."""
+    return jax.jit(exported.call, compiler_options=compiler_options()).lower(
+        *exported.in_avals).compile()
+
+
+def _load(path: Path) -> tuple[Callable[..., Any], Any]:
+    """(compiled call, output tree) of a kept entry; raises as reading or loading it fails."""
+    with open(path, 'rb') as file:
+        stored = pickle.load(file)
+    return _compiled(export.deserialize(stored['exported'])), stored['out_tree']
 
 
 def _aval_key(leaf: Any) -> tuple:
@@ -188,7 +216,7 @@ def _write(path: Path, stored: dict, name: str, code: str) -> None:
             pickle.dump(stored, file)
         temporary.replace(path)
         for old in path.parent.glob(f'{name}-*{SUFFIX}'):
-            if old.name.split('-')[-2] != code:
+            if old.name.split('-')[1] != code:
                 old.unlink(missing_ok=True)
     except OSError as error:
         LOG.warning('could not keep the exported program %s: %s', path.name, error)
