@@ -7,6 +7,7 @@ place onto ground where the robot cannot stand, braking that would tip it, a dro
 evidence is lost. A property test interleaves goals, stops, cancels and cycles.
 """
 
+from dataclasses import replace
 import math
 from types import SimpleNamespace
 
@@ -268,6 +269,27 @@ def test_a_turn_in_place_onto_ground_it_cannot_stand_on_is_refused(terrain_grid)
     assert 'turning in place' in report.status.message
     robot.yaw = 0.0  # facing the goal: no turn, the plan stands
     feed(rh, terrain_grid, robot, 10.5)
+    assert rh.cycle(10.5).planned
+
+
+def test_a_turn_in_place_that_sweeps_the_chassis_into_a_boulder_is_refused():
+    # Level ground with a smooth 0.2 m boulder 0.9 m to either side of the robot: driving
+    # straight on to the goal clears both, but the half turn from facing away brings the
+    # front bumper over one of them, whichever way it turns.
+    grid = make_terrain('hills', seed=3, size=30.0, resolution=0.1)
+    gx, gy = np.meshgrid(grid.xs, grid.ys)
+    boulders = 0.2 * np.exp(-(gx ** 2 + (np.abs(gy) - 0.9) ** 2) / (2 * 0.3 ** 2))
+    grid = replace(grid, heights=boulders)
+    rh = make_rh(min_body_clearance_m=0.05)
+    robot = Robot(grid, 0.0, 0.0, yaw=math.pi)
+    feed(rh, grid, robot, 10.0)
+    rh.set_goal((4.0, 0.0), 10.0)
+    report = rh.cycle(10.0)
+    assert not report.planned and report.status.reason == 'unsafe', report.status
+    assert 'turning in place' in report.status.message
+    assert 'chassis would clear the ground' in report.status.message
+    robot.yaw = 0.0  # facing the goal: no turn, and the straight path clears the boulder
+    feed(rh, grid, robot, 10.5)
     assert rh.cycle(10.5).planned
 
 

@@ -212,11 +212,13 @@ def test_a_short_horizon_plays_the_same_basis_faster_within_the_limits(planner, 
 
 def test_at_rest_margins_are_those_of_a_plan_standing_there(planner, hazard, plan):
     # The plan's first sample stands at rest (no acceleration): the same pose, the same margin.
-    margin, residual = planner.at_rest(hazard[1], plan.pos[:1, 0], plan.pos[:1, 1],
-                                       plan.yaw[:1])
-    assert margin.shape == residual.shape == (1,)
+    margin, residual, poses = planner.at_rest(hazard[1], plan.pos[:1, 0], plan.pos[:1, 1],
+                                              plan.yaw[:1])
+    assert margin.shape == residual.shape == poses.z.shape == (1,)
     assert margin[0] == pytest.approx(np.degrees(plan.theta[0].min()), abs=0.05)
     assert residual[0] == pytest.approx(plan.poses.residual[0], abs=1e-6)
+    for key in ('z', 'roll', 'pitch'):
+        assert getattr(poses, key)[0] == pytest.approx(getattr(plan.poses, key)[0], abs=1e-6)
 
 
 def test_goal_aligned_region_reaches_six_metres_in_any_direction():

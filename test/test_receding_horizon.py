@@ -93,9 +93,12 @@ class KinematicPlanner:
         return SimpleNamespace(theta=theta, pose=result.poses)
 
     def at_rest(self, terrain, x, y, yaw):
+        x, y, yaw = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, yaw)))
         if self.rest is not None:
-            return self.rest(x, y, yaw)
-        return np.full(np.shape(x), 40.0), np.zeros(np.shape(x))
+            margin, residual = self.rest(x, y, yaw)
+        else:
+            margin, residual = np.full(np.shape(x), 40.0), np.zeros(np.shape(x))
+        return margin, residual, flat_poses(terrain, np.column_stack([x, y]), yaw)
 
 
 def flat_poses(terrain, pos, yaw):

@@ -289,26 +289,28 @@ class Planner:
         self._prepared: Optional[tuple[FourierTerrain, pose_model.TerrainGrid]] = None
 
     def _at_rest_impl(self, terrain, x, y, yaw):
-        """Smallest margin (rad) and residual (m) of poses at rest at (x, y, yaw)."""
+        """Smallest margin (rad) and the poses at rest at (x, y, yaw)."""
         poses = pose_model.predict_poses(terrain, self.vehicle, x, y, yaw,
                                          model=self.config.pose_model)
         com = com_world(poses.z, poses.roll, poses.pitch, yaw, x, y, self.vehicle)
         theta = tipover_angles(poses.contacts, com, jnp.zeros_like(com), self.vehicle.mass)
-        return jnp.min(theta, axis=-1), poses.residual
+        return jnp.min(theta, axis=-1), poses
 
     def at_rest(self, terrain: pose_model.Terrain, x: np.ndarray, y: np.ndarray,
-                yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(smallest tip-over margin in degrees, four-wheel residual in m) standing at rest.
+                yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray, pose_model.Pose]:
+        """(smallest tip-over margin in degrees, four-wheel residual in m, poses) at rest.
 
         Whether a goal is safe to stop at, judged as the planner judges its plans (its pose
-        model, the force-angle measure with nu = m g), not by a slope: the arrays broadcast,
-        and a fixed shape compiles once.
+        model, the force-angle measure with nu = m g), not by a slope; the poses (z, roll,
+        pitch) for the chassis' clearance. The arrays broadcast, and a fixed shape compiles
+        once.
         """
         grid = self.prepare(terrain)
         x, y, yaw = (jnp.asarray(np.asarray(v, dtype=float)) for v in
                      np.broadcast_arrays(x, y, yaw))
-        theta, residual = self._at_rest(grid, x, y, yaw)
-        return np.degrees(np.asarray(theta)), np.asarray(residual)
+        theta, poses = self._at_rest(grid, x, y, yaw)
+        poses = jax.tree.map(np.asarray, poses)
+        return np.degrees(np.asarray(theta)), poses.residual, poses
 
     def evaluate(self, terrain: pose_model.Terrain, result: 'PlanResult') -> costs.Evaluation:
         """The plan ``result`` (its coefficients, frame and timing) on another terrain.

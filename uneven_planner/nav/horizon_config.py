@@ -205,5 +205,5 @@ class PlannerLike(Protocol):
         """Return the Evaluation of a PlanResult's trajectory on another terrain."""
 
     def at_rest(self, terrain: FourierTerrain, x: np.ndarray, y: np.ndarray,
-                yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Return (margin deg, residual m) of poses at rest."""
+                yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
+        """Return (margin deg, residual m, poses: z, roll, pitch, ...) of poses at rest."""

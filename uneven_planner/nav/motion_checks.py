@@ -104,8 +104,8 @@ class MotionChecks:
                 or self.unseen(snap, reference.pos[soon], reference.yaw[soon], what,
                                backing=reference.backing))
 
-    def turn_in_place(self, terrain: FourierTerrain, start: Sequence[float], yaw: float,
-                      result: Any) -> Optional[Status]:
+    def turn_in_place(self, terrain: FourierTerrain, snap: dict, start: Sequence[float],
+                      yaw: float, result: Any) -> Optional[Status]:
         """Check the turn in place onto a plan that leaves from rest; None if it holds.
 
         The controller turns the robot from its heading onto the plan's before it drives
@@ -115,14 +115,18 @@ class MotionChecks:
         moving = np.flatnonzero(speed >= MOVING)
         if moving.size == 0:
             return None
-        return self.turn_to(terrain, start, yaw, float(np.asarray(result.yaw)[moving[0]]),
-                            'onto the plan')
+        return self.turn_to(terrain, snap, start, yaw,
+                            float(np.asarray(result.yaw)[moving[0]]), 'onto the plan')
 
-    def turn_to(self, terrain: FourierTerrain, start: Sequence[float], yaw: float,
+    def turn_to(self, terrain: FourierTerrain, snap: dict, start: Sequence[float], yaw: float,
                 target: float, onto: str) -> Optional[Status]:
         """Check a turn in place at ``start`` from ``yaw`` to ``target``; None if it holds.
 
-        Every heading of that sweep must stand at rest (margin, residual); a turn shorter
+        Every heading of that sweep must stand at rest (margin, residual) with the chassis
+        clear of the ground, and the terrain model must fit the observed ground within the
+        footprint's reach, which every heading's footprint lies in: a turn sweeps the
+        bumpers round a circle, into a boulder beside the robot that a straight path passes
+        (seen: three strikes while turning in place beside one, 2026-12-21). A turn shorter
         than 10 deg is not swept. A fixed number of headings: a new array length would
         compile the pose model anew on the planning thread, stalling it (and, through the
         GIL, the command timer) for seconds.
@@ -133,11 +137,17 @@ class MotionChecks:
             return None
         yaws = yaw + turn * np.linspace(0.0, 1.0, _TURN_SAMPLES)
         x, y = np.full(yaws.shape, float(start[0])), np.full(yaws.shape, float(start[1]))
-        margin, residual = self.planner.at_rest(terrain, x, y, yaws)
+        margin, residual, poses = self.planner.at_rest(terrain, x, y, yaws)
         worst = int(np.argmin(margin))
-        return check_margins(float(margin[worst]), float(np.max(residual)),
-                             cfg.min_tipover_deg, cfg.max_residual_m,
-                             f'turning in place {math.degrees(turn):.0f} deg {onto}')
+        what = f'turning in place {math.degrees(turn):.0f} deg {onto}'
+        position = np.array([[float(start[0]), float(start[1])]])
+        return (check_margins(float(margin[worst]), float(np.max(residual)),
+                              cfg.min_tipover_deg, cfg.max_residual_m, what)
+                or check_misfit(self._misfit(snap['coverage'], position, snap['slack']),
+                                cfg.max_misfit_m, what)
+                or check_body_clearance(terrain, np.column_stack([x, y]), yaws, poses,
+                                        np.ones(yaws.shape, dtype=bool),
+                                        cfg.min_body_clearance_m, self.vehicle, what))
 
     def unseen(self, snap: dict, pos: np.ndarray, yaw: np.ndarray, what: str,
                backing: bool = False) -> Optional[Status]:

@@ -124,7 +124,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
             now, odom, self._accel, reference, self._latencies.lead(cfg.replan_lead_s),
             cfg.max_tracking_error)
         local = choose_local_goal(np.asarray(start_pos), goal, coverage, cfg.reach,
-                                  lambda x, y, yaw: self.planner.at_rest(terrain, x, y, yaw),
+                                  lambda x, y, yaw: self.planner.at_rest(terrain, x, y, yaw)[:2],
                                   cfg.goal_check_radius, cfg.min_goal_coverage,
                                   cfg.min_progress, cfg.min_tipover_deg, cfg.max_residual_m,
                                   cfg.max_misfit_m, self._footprint,
@@ -175,7 +175,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                                            times <= cfg.observed_horizon_s)
         base.update(min_tipover_deg=margin, max_residual_m=residual)
         if status is None and start_yaw is None and np.hypot(*start_vel) < MOVING:
-            status = self._checks.turn_in_place(terrain, start_pos, odom.yaw, result)
+            status = self._checks.turn_in_place(terrain, snap, start_pos, odom.yaw, result)
         latency = self._clock() - started
         if status is not None:
             return self._keep_or_fail(now, token, kept, fallback, status, base, latency)
@@ -323,8 +323,8 @@ class RecedingHorizonPlanner(CycleOutcomes):
             try:
                 terrain, fit_time, _ = self._ground(snap)
                 base.update(fit_time_s=fit_time, terrain=terrain)
-                refused = self._checks.turn_to(terrain, snap['robot'], odom.yaw, turn.target,
-                                               'onto the goal heading')
+                refused = self._checks.turn_to(terrain, snap, snap['robot'], odom.yaw,
+                                               turn.target, 'onto the goal heading')
                 why = None if refused is None else refused.message
             except ValueError as error:
                 why = f'terrain fit failed: {error}'
