@@ -46,22 +46,32 @@ def test_steep_courses_cross_the_hazard_along_the_way_and_end_on_the_moat_island
     for c in courses:
         half = 0.5 * cl.course_length(c.index)
         terrain = cl.course_terrain(c.kind, c.seed)
-        ends = [(-half, 0.0)] + ([] if c.kind == 'moat' else [(half, 0.0)])
-        for nominal, end in zip(ends, (c.start[:2], c.goal)):
-            # An end stays on the way unless the way's end is no place to stand (a boulder
-            # under the wheels, an embankment's face); then it is the nearest place that is.
-            assert cl.standable(terrain, end)
-            assert (tuple(end) == nominal) == cl.standable(terrain, nominal)
-            assert math.dist(end, nominal) <= cl.END_MAX_SHIFT_M
-            if tuple(end) != nominal:
-                moved.append(c.name)
+        goal_yaw = 0.0  # the goal faces on along the way
+
+        def fit(end, yaw, start):
+            return cl.standable(terrain, end, yaw) and (not start
+                                                        or cl.clear_ahead(terrain, end, yaw))
+
+        # An end stays on the way unless the way's end is no place to stand (a boulder under
+        # the wheels or just ahead of a start, an embankment's face); then it is the nearest
+        # place that is.
+        if c.kind != 'moat':
+            assert fit(c.goal, goal_yaw, False)
+            assert (c.goal == (half, 0.0)) == fit((half, 0.0), goal_yaw, False)
+        assert fit(c.start[:2], c.start[2], True)
+        nominal_yaw = math.atan2(c.goal[1], c.goal[0] + half)
+        assert (c.start[:2] == (-half, 0.0)) == fit((-half, 0.0), nominal_yaw, True)
+        assert math.dist(c.start[:2], (-half, 0.0)) <= cl.END_MAX_SHIFT_M
+        if c.start[:2] != (-half, 0.0) or c.goal not in ((half, 0.0), (0.0, 0.0)):
+            moved.append(c.name)
         assert c.goal == (0.0, 0.0) if c.kind == 'moat' else c.goal[0] > 0.0 > c.start[0]
         assert math.isclose(c.start[2], math.atan2(c.goal[1] - c.start[1],
                                                    c.goal[0] - c.start[0]), abs_tol=1e-9)
-    # The starts the generators put on a hazard (measured 2026-12-21: 25-27 deg of pitch on a
-    # boulder, 31-33 deg of roll on an embankment's face); every other end is on the way.
-    assert moved == ['10_boulders_2', '12_embankment_3', '16_boulders_3', '18_embankment_4',
-                     '22_boulders_4'], moved
+    # The starts the generators put on a hazard or facing one in the blind disc (measured
+    # 2026-12-21: 24-27 deg of roll or pitch on a boulder, 33 deg of roll on an embankment's
+    # face, a boulder 0.5-1.5 m ahead); every other end is on the way.
+    assert moved == ['04_boulders_1', '10_boulders_2', '12_embankment_3', '16_boulders_3',
+                     '18_embankment_4', '22_boulders_4'], moved
     jobs = cl.campaign_jobs(1, ('planner', 'no_cb'), 'on', kinds='steep')
     assert [j.key for j in jobs] == ['00_embankment_1__planner', '00_embankment_1__no_cb']
     assert cl.VARIANTS['no_cb'][2] == {'w_clearance': 0.0}
@@ -237,12 +247,21 @@ def test_one_short_baseline_course_in_the_sim_writes_its_report_and_picture(tmp_
 
 
 @pytest.mark.parametrize('slope_deg, bump_m, expected', [
-    (0.0, 0.0, True), (14.0, 0.0, True), (16.0, 0.0, False), (5.0, 0.1, True),
-    (5.0, 0.2, False)])
-def test_a_course_end_is_standable_on_a_plane_up_to_its_slope_and_bumps_below_the_belly(
+    (0.0, 0.0, True), (14.0, 0.0, True), (16.0, 0.0, False), (5.0, 0.05, True),
+    (5.0, 0.15, False)])
+def test_a_course_end_is_standable_up_to_its_slope_and_bumps_below_the_belly(
         slope_deg, bump_m, expected):
-    coords = np.arange(-20, 21) * 0.1
+    coords = np.arange(-40, 41) * 0.1
     gx, gy = np.meshgrid(coords, coords)
-    heights = (np.tan(np.radians(slope_deg)) * (0.6 * gx + 0.8 * gy)
-               + bump_m * np.clip(1.0 - np.hypot(gx - 0.1, gy) / 0.3, 0.0, None))
-    assert cl.standable(TerrainGrid.centered(heights, 0.1), (0.0, 0.0)) == expected
+    bump = bump_m * np.exp(-(gx ** 2 + gy ** 2) / (2 * 0.2 ** 2))
+    tilted = np.tan(np.radians(slope_deg)) * (0.6 * gx + 0.8 * gy)
+    assert cl.standable(TerrainGrid.centered(tilted + bump, 0.1), (0.0, 0.0), 0.3) == expected
+
+
+@pytest.mark.parametrize('bump_m, expected', [(0.0, True), (0.05, True), (0.15, False)])
+def test_a_start_faces_a_way_out_with_no_bump_the_belly_would_meet(bump_m, expected):
+    coords = np.arange(-40, 41) * 0.1
+    gx, gy = np.meshgrid(coords, coords)
+    curved = 0.15 * gy ** 2 + 0.05 * gx  # a curved face beside the way is no bump
+    bump = bump_m * np.exp(-((gx - 1.5) ** 2 + gy ** 2) / (2 * 0.25 ** 2))
+    assert cl.clear_ahead(TerrainGrid.centered(curved + bump, 0.1), (0.0, 0.0), 0.0) == expected

@@ -6,9 +6,10 @@ campaign never uses it), from a start to a goal ``course_length(i)`` metres apar
 along a seeded direction through the middle, the robot facing the goal. The ``steep`` set
 (``kinds='steep'``) takes ``STEEP_KINDS[i % 6]``, seed ``1 + i // 6``, along the way (the x
 axis) across the hazard, and for the closed ``moat`` to the goal on its island at the origin;
-a steep course's ends stand on standable ground (``standable``): where the way's end lies on a
-hazard (a boulder under the wheels, an embankment's face), the end moves to the nearest
-standable point of a 0.5 m grid round it, and the robot still faces the goal.
+a steep course's ends stand on standable ground (``standable``), the start facing a clear way
+out of the LiDAR's blind disc: where the way's end lies on a hazard (a boulder under the
+wheels or just ahead, an embankment's face), the end moves to the nearest standable point of a
+0.5 m grid round it, and the robot still faces the goal.
 Each course is run with every variant (``VARIANTS``: the planner, the planner without the
 stability cost, the planner without the body-clearance cost, the paper's models, the costmap
 baseline), with the sim's sensing noise on (``noise_seed`` = course index) and/or
@@ -36,7 +37,9 @@ from typing import Callable, IO, Optional
 
 import numpy as np
 
+from uneven_planner.core.clearance import underside_points
 from uneven_planner.core.terrain_file import load_terrain, save_terrain, TerrainGrid
+from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.errors import UserError
 from uneven_planner.nav.stats import percentiles
 from uneven_planner.ros.domain_claim import check_free
@@ -48,10 +51,17 @@ COURSE_SETS = {'default': CAMPAIGN_KINDS, 'steep': STEEP_KINDS}
 COURSE_LENGTHS = (10.0, 15.0, 20.0, 12.0, 18.0, 28.0)
 DEFAULT_COURSES = 24
 DOMAIN_BASE = 60
-# A course's end is standable where the ground within END_RADIUS_M (half the diagonal of the
-# Husky's footprint) fits a plane within END_MAX_RELIEF_M (the belly's clearance) no
-# steeper than END_MAX_SLOPE_DEG (the steep kinds' ways round).
-END_RADIUS_M, END_MAX_RELIEF_M, END_MAX_SLOPE_DEG = 0.6, 0.13, 15.0
+# A course's end is standable where the Husky rests there, facing along the course, with the
+# plane through its wheels' ground no steeper than END_MAX_SLOPE_DEG (the steep kinds' ways
+# round), the wheels within END_MAX_TWIST_M of that plane and its underside (the chassis box,
+# bumpers included) at least END_MIN_CLEARANCE_M above the ground (the gate's 5 cm).
+END_MAX_SLOPE_DEG, END_MAX_TWIST_M, END_MIN_CLEARANCE_M = 15.0, 0.05, 0.05
+# A start also faces a clear way out of the LiDAR's blind disc (nothing the robot sees at
+# start-up tells it what lies there): over the ground from its rear to START_CLEAR_M ahead,
+# the chassis' width and START_CLEAR_SIDE_M either side, no bump stands more than
+# START_MAX_BUMP_M (the underside's height less END_MIN_CLEARANCE_M) above a quadratic surface
+# fitted to it (which follows an embankment's curved face, not a boulder).
+START_CLEAR_M, START_CLEAR_SIDE_M, START_MAX_BUMP_M = 2.5, 0.2, 0.08
 END_STEP_M, END_MAX_SHIFT_M = 0.5, 4.0
 # name -> (driving node, use_stability, planner parameter overrides)
 VARIANTS = {
@@ -136,8 +146,10 @@ def course(index: int, kinds: str = 'default') -> Course:
     seed = 1 + index // len(chosen)
     half = 0.5 * course_length(index)  # at most 14 m: both ends >= 6 m inside the 40 m terrain
     if kinds == 'steep':  # along the way, across the hazard; the moat's goal is its island
-        goal = (0.0, 0.0) if kind == 'moat' else _standable_end(kind, seed, (half, 0.0))
-        start = _standable_end(kind, seed, (-half, 0.0))
+        # The goal faces on along the way (from 1 m before it); the start faces the goal.
+        goal = ((0.0, 0.0) if kind == 'moat'
+                else _standable_end(kind, seed, (half, 0.0), (half + 1.0, 0.0), False))
+        start = _standable_end(kind, seed, (-half, 0.0), goal, True)
         yaw = math.atan2(goal[1] - start[1], goal[0] - start[0])
         return Course(index, kind, seed, (*start, yaw), goal)
     angle = float(np.random.default_rng([index, 9]).uniform(-math.pi, math.pi))
@@ -145,14 +157,40 @@ def course(index: int, kinds: str = 'default') -> Course:
     return Course(index, kind, seed, (-dx, -dy, angle), (dx, dy))
 
 
-def standable(terrain: TerrainGrid, xy: tuple[float, float]) -> bool:
-    """Tell whether the Husky can stand at ``xy``: a plane fits the ground round it (END_*)."""
-    points = np.asarray(terrain.points_in_disc(xy, END_RADIUS_M))
-    design = np.column_stack([points[:, :2] - np.asarray(xy), np.ones(len(points))])
-    coef = np.linalg.lstsq(design, points[:, 2], rcond=None)[0]
+def standable(terrain: TerrainGrid, xy: tuple[float, float], yaw: float,
+              vehicle: Vehicle = Vehicle()) -> bool:
+    """Tell whether the Husky can rest at ``xy`` facing ``yaw`` on the ground (END_*).
+
+    The rest pose is the plane through the ground under the wheels (small angles: the
+    underside stands its level-ground height above that plane).
+    """
+    c, s = math.cos(yaw), math.sin(yaw)
+    turn = np.array([[c, -s], [s, c]])
+    wheels = np.asarray(xy) + vehicle.wheel_centers()[:, :2] @ turn.T
+    design = np.column_stack([wheels - np.asarray(xy), np.ones(len(wheels))])
+    ground = terrain.height_at(wheels[:, 0], wheels[:, 1])
+    coef = np.linalg.lstsq(design, ground, rcond=None)[0]
     slope_deg = math.degrees(math.atan(math.hypot(coef[0], coef[1])))
-    return slope_deg <= END_MAX_SLOPE_DEG and np.ptp(points[:, 2] - design @ coef) \
-        <= END_MAX_RELIEF_M
+    twist = float(np.max(np.abs(design @ coef - ground)))
+    under = underside_points(vehicle)[:, :2] @ turn.T
+    floor = vehicle.base_link_height - vehicle.chassis_floor  # above level ground
+    below = terrain.height_at(xy[0] + under[:, 0], xy[1] + under[:, 1])
+    clearance = float(np.min(under @ coef[:2] + coef[2] + floor - below))
+    return (slope_deg <= END_MAX_SLOPE_DEG and twist <= END_MAX_TWIST_M
+            and clearance >= END_MIN_CLEARANCE_M)
+
+
+def clear_ahead(terrain: TerrainGrid, xy: tuple[float, float], yaw: float,
+                vehicle: Vehicle = Vehicle()) -> bool:
+    """Tell whether the way out of the blind disc ahead of a start is free of bumps (START_*)."""
+    u, v = (a.ravel() for a in np.meshgrid(
+        np.arange(-vehicle.chassis_half_length, START_CLEAR_M + 1e-9, 0.1),
+        np.linspace(-1.0, 1.0, 9) * (vehicle.chassis_half_width + START_CLEAR_SIDE_M)))
+    c, s = math.cos(yaw), math.sin(yaw)
+    ground = terrain.height_at(xy[0] + c * u - s * v, xy[1] + s * u + c * v)
+    design = np.column_stack([np.ones(u.size), u, v, u * u, u * v, v * v])
+    coef = np.linalg.lstsq(design, ground, rcond=None)[0]
+    return float(np.max(ground - design @ coef)) <= START_MAX_BUMP_M
 
 
 @lru_cache(maxsize=None)
@@ -161,15 +199,19 @@ def course_terrain(kind: str, seed: int) -> TerrainGrid:
     return make_terrain(kind, seed, size=TERRAIN_SIZE)
 
 
-def _standable_end(kind: str, seed: int, xy: tuple[float, float]) -> tuple[float, float]:
-    """Return the standable point nearest ``xy`` on a END_STEP_M grid round it."""
+def _standable_end(kind: str, seed: int, xy: tuple[float, float],
+                   toward: tuple[float, float], start: bool) -> tuple[float, float]:
+    """Return the point nearest ``xy`` on a END_STEP_M grid round it that is ``standable``
+    facing ``toward`` (the course's other end), and for a ``start`` ``clear_ahead``."""
     terrain = course_terrain(kind, seed)
     n = int(END_MAX_SHIFT_M / END_STEP_M)
     offsets = sorted(((i * END_STEP_M, j * END_STEP_M) for i in range(-n, n + 1)
                       for j in range(-n, n + 1)), key=lambda o: (math.hypot(*o), o))
     for dx, dy in offsets:
         point = (xy[0] + dx, xy[1] + dy)
-        if math.hypot(dx, dy) <= END_MAX_SHIFT_M and standable(terrain, point):
+        yaw = math.atan2(toward[1] - point[1], toward[0] - point[0])
+        if (math.hypot(dx, dy) <= END_MAX_SHIFT_M and standable(terrain, point, yaw)
+                and (not start or clear_ahead(terrain, point, yaw))):
             return point
     raise UserError(f'no standable ground within {END_MAX_SHIFT_M:g} m of {xy} on {kind} '
                     f'seed {seed}')
