@@ -201,8 +201,11 @@ def course_terrain(kind: str, seed: int) -> TerrainGrid:
 
 def _standable_end(kind: str, seed: int, xy: tuple[float, float],
                    toward: tuple[float, float], start: bool) -> tuple[float, float]:
-    """Return the point nearest ``xy`` on a END_STEP_M grid round it that is ``standable``
-    facing ``toward`` (the course's other end), and for a ``start`` ``clear_ahead``."""
+    """Return the point nearest ``xy`` on a END_STEP_M grid round it where the Husky can stand.
+
+    ``standable`` facing ``toward`` (the course's other end), and for a ``start`` also
+    ``clear_ahead``.
+    """
     terrain = course_terrain(kind, seed)
     n = int(END_MAX_SHIFT_M / END_STEP_M)
     offsets = sorted(((i * END_STEP_M, j * END_STEP_M) for i in range(-n, n + 1)
