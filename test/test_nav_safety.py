@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from test_receding_horizon import feed, KinematicPlanner, make_rh, Robot, started, State
+from uneven_planner.core.clearance import body_clearance
 from uneven_planner.core.stability import static_tip_angle
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.braking import Brake, braking_margins
@@ -291,6 +292,30 @@ def test_a_turn_in_place_that_sweeps_the_chassis_into_a_boulder_is_refused():
     robot.yaw = 0.0  # facing the goal: no turn, and the straight path clears the boulder
     feed(rh, grid, robot, 10.5)
     assert rh.cycle(10.5).planned
+
+
+@pytest.mark.parametrize('height, offset', [(0.2, 0.9), (0.2, 1.0), (0.3, 1.0), (0.2, 1.3),
+                                            (0.3, 1.3)])
+def test_the_half_turn_is_allowed_where_the_swept_chassis_clears_boulders_by_5_cm(height,
+                                                                                  offset):
+    # Boulders of several heights and distances either side: the half turn from facing away
+    # is planned exactly where the level chassis, swept round, clears them by the 5 cm asked
+    # (on the true ground); refused by one of the gates otherwise.
+    grid = make_terrain('hills', seed=3, size=30.0, resolution=0.1)
+    gx, gy = np.meshgrid(grid.xs, grid.ys)
+    boulders = height * np.exp(-(gx ** 2 + (np.abs(gy) - offset) ** 2) / (2 * 0.3 ** 2))
+    grid = replace(grid, heights=boulders)
+    yaws = np.linspace(-math.pi, math.pi, 73)
+    level = np.zeros_like(yaws)
+    swept = body_clearance(level, level, yaws, level + VEHICLE.base_link_height, level, level,
+                           lambda xy: grid.height_at(xy[:, 0], xy[:, 1]), VEHICLE).min()
+    rh = make_rh(min_body_clearance_m=0.05)
+    robot = Robot(grid, 0.0, 0.0, yaw=math.pi)
+    feed(rh, grid, robot, 10.0)
+    rh.set_goal((4.0, 0.0), 10.0)
+    report = rh.cycle(10.0)
+    assert report.planned == (swept >= 0.05), (swept, report.status)
+    assert report.planned or report.status.reason == 'unsafe', report.status
 
 
 def test_braking_margins_tilt_the_front_edge_by_atan_decel_over_g():
