@@ -4,6 +4,8 @@ from dataclasses import replace
 import math
 from types import SimpleNamespace
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 import pytest
 
@@ -45,6 +47,23 @@ def test_a_pitched_body_lowers_one_end_by_its_reach(pitch_deg, yaw):
     # The underside turns with the yaw: its long axis points along the heading.
     along = world[0] @ np.array([math.cos(yaw), math.sin(yaw), 0.0])
     assert np.ptp(along) == pytest.approx(2 * 0.5037 * math.cos(pitch), abs=1e-9)
+
+
+def test_the_gate_stays_in_numpy_and_agrees_with_the_programs_transform():
+    """A gate's pose count changes every cycle: eager jax.numpy compiled each operation anew
+    for each count (~1 s a cycle on a cold cache, seen in a clean-clone test run)."""
+    rng = np.random.default_rng(4)
+    n = 17
+    poses = [rng.uniform(-1.0, 1.0, n), rng.uniform(-1.0, 1.0, n), rng.uniform(-3.0, 3.0, n),
+             np.full(n, VEHICLE.base_link_height), rng.uniform(-0.3, 0.3, n),
+             rng.uniform(-0.3, 0.3, n)]
+    with jax.transfer_guard('disallow'):  # no array may go to JAX's device
+        gap = body_clearance(*poses, level)
+        with pytest.raises(Exception, match='[Dd]isallowed'):  # what eager JAX would do
+            underside_world(*poses, underside_points(VEHICLE))
+    world = np.asarray(underside_world(*map(jnp.asarray, poses), underside_points(VEHICLE)))
+    assert isinstance(gap, np.ndarray) and gap.shape == (n,)
+    np.testing.assert_allclose(gap, world[..., 2].min(axis=1), atol=1e-9)
 
 
 def _fit(points):

@@ -9,6 +9,7 @@ through ~/stop (topic and service) and end the node with SIGTERM.
 
 import math
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -60,8 +61,8 @@ class Harness:
         self.goal_pub = self.node.create_publisher(PoseStamped, 'goal_pose', 10)
         self.plans, self.cmds, self.diags = [], [], []
         self.node.create_subscription(Path, 'plan', self.plans.append, 10)
-        self.node.create_subscription(
-            Twist, 'cmd_vel', lambda m: self.cmds.append((time.monotonic(), m)), 50)
+        self.sent = []  # each command's source timestamp, s of the system clock
+        self.node.create_subscription(Twist, 'cmd_vel', self._on_cmd, 50)
         self.node.create_subscription(DiagnosticArray, 'diagnostics', self._on_diag, 50)
         self.markers = []
         self.node.create_subscription(MarkerArray, '/planner_node/markers', self.markers.append,
@@ -75,6 +76,10 @@ class Harness:
         self.cloud_frame = 'lidar_link'
         self.publish_odom = True
         self._last_step = time.monotonic()
+
+    def _on_cmd(self, msg, info):
+        self.cmds.append((time.monotonic(), msg))
+        self.sent.append(info['source_timestamp'] * 1e-9)
 
     def _on_diag(self, msg):
         for status in msg.status:
@@ -399,6 +404,19 @@ def test_a_resent_or_moved_goal_replans_without_stopping(harness):
     assert h.diags[-1]['goal'] == f'{moved[0]:.2f},{moved[1]:.2f}'
 
 
+def _logged_at(h, text, seconds):
+    """The stamp (s, system clock) of the node's first log line with ``text``, or None."""
+    found = []
+
+    def logged():
+        found[:] = [line for line in h.log.read_text().splitlines() if text in line]
+        return bool(found)
+
+    if not h.spin(seconds, until=logged):
+        return None
+    return float(re.search(r'\[(\d+\.\d+)\]', found[0]).group(1))
+
+
 @pytest.mark.slow
 def test_parameters_change_at_run_time_and_read_only_ones_refuse(harness):
     h = harness
@@ -406,13 +424,18 @@ def test_parameters_change_at_run_time_and_read_only_ones_refuse(harness):
     assert h.spin(20.0, until=h.moving), h.diags[-1]
     result, = h.set_parameters(tracking__v_max=0.15)
     assert result.successful, result.reason
-    # Applied before the next cycle, then the tracker brakes at its deceleration limit.
-    assert h.spin(10.0, until=lambda: abs(h.cmds[-1][1].linear.x) <= 0.15 + 1e-9), h.diags[-1]
-    start = len(h.cmds)
-    h.spin(2.0)
-    speeds = [abs(m.linear.x) for _, m in h.cmds[start:]]
-    assert speeds and max(speeds) <= 0.15 + 1e-9 and max(speeds) > 0.02
-    assert 'parameters applied: tracking.v_max = 0.15' in h.log.read_text()
+    applied = _logged_at(h, 'parameters applied: tracking.v_max = 0.15', 10.0)
+    assert applied is not None, h.log.read_text()[-3000:]
+    # Judged by when the node sent each command (a loaded test process reads them late):
+    # from the change on the speed never rises past the limit, braking to it at the
+    # deceleration limit (1 m/s^2: within 1 s), and it drives at up to the limit after that.
+    assert h.spin(15.0, until=lambda: h.sent[-1] > applied + 4.0)
+    after = [(sent, abs(m.linear.x)) for (_, m), sent in zip(h.cmds, h.sent) if sent > applied]
+    rises = [(a, b) for (_, a), (_, b) in zip(after, after[1:]) if b > max(a, 0.15) + 1e-9]
+    assert not rises, (rises, h.log.read_text()[-3000:])
+    settled = [v for sent, v in after if sent > applied + 1.0]
+    assert settled and max(settled) <= 0.15 + 1e-9 and max(settled) > 0.02, (
+        settled, h.diags[-3:], h.log.read_text()[-3000:])
     result, = h.set_parameters(patch_radius=5.0)
     assert not result.successful and 'read-only' in result.reason
     result, = h.set_parameters(min_tipover_deg=-1.0)

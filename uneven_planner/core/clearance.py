@@ -14,7 +14,7 @@ lies under one of them, at a quarter of the terrain lookups.
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Any, Callable
 
 import jax
 import jax.numpy as jnp
@@ -39,15 +39,16 @@ def underside_points(vehicle: Vehicle = Vehicle(), step: float = UNDERSIDE_STEP)
 
 
 def underside_world(x: jax.Array, y: jax.Array, yaw: jax.Array, z: jax.Array,
-                    roll: jax.Array, pitch: jax.Array, points: jax.Array) -> jax.Array:
+                    roll: jax.Array, pitch: jax.Array, points: jax.Array,
+                    xp: Any = jnp) -> jax.Array:
     """Return the (N, K, 3) world points of the (K, 3) base_link ``points`` at N poses.
 
     The rotation is ``stability.rotation_matrix``, R = Rz(yaw) Ry(pitch) Rx(roll), as
-    everywhere in the package; jit- and grad-compatible.
+    everywhere in the package; jit- and grad-compatible with ``xp`` = ``jax.numpy``.
     """
-    rot = rotation_matrix(*(jnp.reshape(a, -1) for a in (roll, pitch, yaw)))  # (N, 3, 3)
-    origin = jnp.stack([jnp.reshape(a, -1) for a in (x, y, z)], axis=-1)
-    return origin[:, None, :] + jnp.einsum('nij,kj->nki', rot, jnp.asarray(points, rot.dtype))
+    rot = rotation_matrix(*(xp.reshape(a, -1) for a in (roll, pitch, yaw)), xp=xp)
+    origin = xp.stack([xp.reshape(a, -1) for a in (x, y, z)], axis=-1)
+    return origin[:, None, :] + xp.einsum('nij,kj->nki', rot, xp.asarray(points, rot.dtype))
 
 
 def clearance_cost(terrain: Terrain, x: jax.Array, y: jax.Array, yaw: jax.Array,
@@ -71,9 +72,12 @@ def body_clearance(x: np.ndarray, y: np.ndarray, yaw: np.ndarray, z: np.ndarray,
     """Return the (N,) least height of the underside above ``ground`` at each pose, m.
 
     ``ground`` maps (M, 2) world x, y to (M,) ground heights. Negative: the chassis would
-    stand in the ground (the simulator reports such a pose as a chassis strike).
+    stand in the ground (the simulator reports such a pose as a chassis strike). NumPy
+    throughout: a gate's pose count changes from cycle to cycle, and eager ``jax.numpy``
+    would compile each of its operations for every new count (~1 s a cycle on a cold cache).
     """
-    points = np.asarray(underside_world(x, y, yaw, z, roll, pitch, underside_points(vehicle)))
+    angles = [np.asarray(a, dtype=float) for a in (x, y, yaw, z, roll, pitch)]
+    points = underside_world(*angles, underside_points(vehicle), xp=np)
     n, k, _ = points.shape
     heights = np.asarray(ground(points[..., :2].reshape(-1, 2)), dtype=float).reshape(n, k)
     return (points[..., 2] - heights).min(axis=1)

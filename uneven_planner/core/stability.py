@@ -23,7 +23,7 @@ COM on the axis, or the force along it).
 
 from __future__ import annotations
 
-from typing import Union
+from typing import Any, Union
 
 import jax
 import jax.numpy as jnp
@@ -65,16 +65,21 @@ def tipover_angles(contacts: jax.Array, com: jax.Array, accel: jax.Array, mass: 
     return jnp.arctan2(sine, cosine)
 
 
-def rotation_matrix(roll: jax.Array, pitch: jax.Array, yaw: jax.Array) -> jax.Array:
-    """R = Rz(yaw) Ry(pitch) Rx(roll), shape (..., 3, 3) for broadcastable angles."""
-    cr, sr = jnp.cos(roll), jnp.sin(roll)
-    cp, sp = jnp.cos(pitch), jnp.sin(pitch)
-    cy, sy = jnp.cos(yaw), jnp.sin(yaw)
+def rotation_matrix(roll: jax.Array, pitch: jax.Array, yaw: jax.Array,
+                    xp: Any = jnp) -> jax.Array:
+    """R = Rz(yaw) Ry(pitch) Rx(roll), shape (..., 3, 3) for broadcastable angles.
+
+    ``xp`` is the array module: ``jax.numpy`` inside programs, ``numpy`` for checks run
+    outside them (eager ``jax.numpy`` compiles each operation anew for every new shape).
+    """
+    cr, sr = xp.cos(roll), xp.sin(roll)
+    cp, sp = xp.cos(pitch), xp.sin(pitch)
+    cy, sy = xp.cos(yaw), xp.sin(yaw)
     rows = [[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
             [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
             [-sp, cp * sr, cp * cr]]
-    rows = [jnp.broadcast_arrays(*row) for row in rows]
-    return jnp.stack([jnp.stack(row, axis=-1) for row in rows], axis=-2)
+    rows = [xp.broadcast_arrays(*row) for row in rows]
+    return xp.stack([xp.stack(row, axis=-1) for row in rows], axis=-2)
 
 
 def com_world(z: jax.Array, roll: jax.Array, pitch: jax.Array, yaw: jax.Array, x: jax.Array,
