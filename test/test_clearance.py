@@ -50,8 +50,11 @@ def test_a_pitched_body_lowers_one_end_by_its_reach(pitch_deg, yaw):
 
 
 def test_the_gate_stays_in_numpy_and_agrees_with_the_programs_transform():
-    """A gate's pose count changes every cycle: eager jax.numpy compiled each operation anew
-    for each count (~1 s a cycle on a cold cache, seen in a clean-clone test run)."""
+    """Check the gate's clearance without JAX: its pose count changes every cycle.
+
+    Eager jax.numpy compiled each operation anew for each count (~1 s a cycle on a cold
+    cache, seen in a clean-clone test run).
+    """
     rng = np.random.default_rng(4)
     n = 17
     poses = [rng.uniform(-1.0, 1.0, n), rng.uniform(-1.0, 1.0, n), rng.uniform(-3.0, 3.0, n),
