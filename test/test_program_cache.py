@@ -5,6 +5,7 @@ import subprocess
 import sys
 import textwrap
 
+import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -44,8 +45,9 @@ def _run_toy(cache):
 def test_a_later_process_loads_the_program_and_gets_the_same_result(tmp_path):
     first = _run_toy(tmp_path)
     second = _run_toy(tmp_path)
-    assert (first['traced'], first['loaded']) == (1, 0)
-    assert (second['traced'], second['loaded']) == (0, 1)  # no tracing on the second start
+    # Two programs: the toy and the terrain grid's tabulation (a Program of its own).
+    assert (first['traced'], first['loaded']) == (2, 0)
+    assert (second['traced'], second['loaded']) == (0, 2)  # no tracing on the second start
     assert second['x'] == first['x'] and second['count'] == first['count'] == 1
     assert len(list((tmp_path / 'programs').glob('toy-*.jaxexp'))) == 1
 
@@ -118,3 +120,26 @@ def test_a_new_program_loads_its_configurations_entries_in_the_background(progra
     out = program(np.ones(4), np.ones(4))
     np.testing.assert_array_equal(out['sum'], 3.0 * np.ones(4))
     assert program_cache.counts == {'loaded': 1, 'traced': 3} and len(program._pending) == 1
+
+
+def test_one_made_before_the_folder_is_set_starts_loading_when_it_is(programs, monkeypatch):
+    folder = programs / 'cache'
+    monkeypatch.setattr(program_cache, '_directory', folder / 'programs')
+    (folder / 'programs').mkdir(parents=True)
+    Program(_double, 'early')(np.ones(3), np.ones(3))  # an earlier process's entry
+    monkeypatch.setattr(program_cache, '_directory', None)
+    early = Program(_double, 'early')  # a module-level Program, made at import
+    assert not early._pending
+    monkeypatch.setattr(program_cache.jax.config, 'update', lambda *args: None)
+    program_cache.configure_caches(str(folder))
+    assert len(early._pending) == 1
+    out = early(np.ones(3), np.ones(3))
+    np.testing.assert_array_equal(out['sum'], 3.0 * np.ones(3))
+    assert program_cache.counts == {'loaded': 1, 'traced': 1}
+
+
+def test_inside_a_trace_a_program_is_its_function(programs):
+    program = Program(_double, 'double')
+    out = jax.jit(lambda x: program(x, x)['sum'])(np.arange(3.0))
+    np.testing.assert_array_equal(out, 3.0 * np.arange(3.0))
+    assert program_cache.counts == {'loaded': 0, 'traced': 0} and program.signatures() == 0

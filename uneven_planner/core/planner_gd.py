@@ -128,13 +128,15 @@ class GDSolution:
     history: tuple[float, ...]
 
 
-@jax.jit
-def boundary_values(basis: TrajectoryBasis,
-                    problem_values: jax.Array) -> tuple[jax.Array, jax.Array]:
+def _boundary_values(basis: TrajectoryBasis,
+                     problem_values: jax.Array) -> tuple[jax.Array, jax.Array]:
     """(straight-path xi, b_eq) of a query packed as (start pos, vel, acc, goal), shape (4, 2)."""
     start_pos, start_vel, start_acc, goal = problem_values
     _, b_eq = boundary_constraints(basis, start_pos, start_vel, start_acc, goal)
     return initial_guess(basis, start_pos, start_vel, start_acc, goal), b_eq
+
+
+boundary_values = Program(_boundary_values, 'boundary_values')
 
 
 def timing(basis: TrajectoryBasis, problem: PlanningProblem) -> tuple[float, float]:

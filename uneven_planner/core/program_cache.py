@@ -6,10 +6,11 @@ cache only skips XLA's compile. A :class:`Program` also skips the tracing: on it
 for an input signature it looks for the StableHLO that an earlier process exported for that
 signature and loads it; only a missing entry is traced (and logged, with the reason) and
 written for the next start. XLA then compiles the loaded module, from the persistent cache
-when it holds it. A Program made while a directory is set starts loading and compiling its
-configuration's entries at once, two at a time on background threads, so that the programs
-of a planner load side by side while the process goes on (imports, the node, the first
-calls).
+when it holds it. A Program starts loading and compiling its configuration's entries as
+soon as it exists and a directory is set (at ``configure_caches`` for the module-level ones),
+two at a time on background threads, so that the programs of a planner load side by side
+while the process goes on (imports, the node, the first calls). Inside another function's
+trace a Program is its function: it may be called from jitted code and from Python alike.
 
 An entry's key holds the function's name, what it closes over (``statics``: configuration
 values and arrays), the input signature (tree structure, shapes, dtypes, weak types), every
@@ -28,6 +29,7 @@ import logging
 from pathlib import Path
 import pickle
 from typing import Any, Callable, Optional
+import weakref
 
 import jax
 from jax import export
@@ -44,6 +46,7 @@ _source_digest: Optional[str] = None
 _loader: Optional[ThreadPoolExecutor] = None  # background loads, made on first use
 LOAD_THREADS = 2
 counts = {'loaded': 0, 'traced': 0}  # signatures loaded from disk / traced, this process
+_programs: 'weakref.WeakSet[Program]' = weakref.WeakSet()  # made so far, for configure_caches
 
 
 def compiler_options() -> dict:
@@ -73,6 +76,8 @@ def configure_caches(setting: str) -> Optional[Path]:
     jax.config.update('jax_persistent_cache_min_compile_time_secs', 0.0)
     jax.config.update('jax_persistent_cache_min_entry_size_bytes', -1)
     _directory = cache / 'programs'
+    for program in list(_programs):  # those made at import start loading now
+        program.prefetch()
     return cache
 
 
@@ -123,17 +128,32 @@ class Program:
         self._statics = _digest(statics)
         self._calls: dict[Any, tuple[Callable[..., Any], Any]] = {}
         self._pending: dict[Path, Future] = {}  # entries loading in the background
-        if _directory is not None:
-            global _loader
-            _loader = _loader or ThreadPoolExecutor(LOAD_THREADS, 'program_cache')
-            for path in sorted(_directory.glob(f'{self._prefix()}-*{SUFFIX}')):
+        self._prefetched: set[Path] = set()
+        _programs.add(self)
+        self.prefetch()
+
+    def prefetch(self) -> None:
+        """Start loading this configuration's kept entries in the background (a directory set)."""
+        if _directory is None:
+            return
+        global _loader
+        _loader = _loader or ThreadPoolExecutor(LOAD_THREADS, 'program_cache')
+        for path in sorted(_directory.glob(f'{self._prefix()}-*{SUFFIX}')):
+            if path not in self._prefetched:
+                self._prefetched.add(path)
                 self._pending[path] = _loader.submit(_load, path)
 
     def __call__(self, *args: Any) -> Any:
-        """Run the program for these arguments (tracing or loading it on a new signature)."""
+        """Run the program for these arguments (tracing or loading it on a new signature).
+
+        Called inside another function's trace (an argument is a tracer), it is ``fn``
+        itself: the enclosing program holds its operations.
+        """
         if _directory is None:
             return self._jitted(*args)
         leaves, treedef = jax.tree.flatten(args)
+        if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
+            return self._fn(*args)
         signature = (treedef, tuple(map(_aval_key, leaves)))
         entry = self._calls.get(signature)
         if entry is None:
@@ -158,6 +178,8 @@ class Program:
         signature = _digest((self._statics, str(treedef), shapes))
         path = _directory / f'{self._prefix()}-{signature[:16]}{SUFFIX}'
         pending = self._pending.pop(path, None)
+        if pending is not None and pending.cancel():
+            pending = None  # still queued behind others: load it here, now
         try:
             loaded = _load(path) if pending is None else pending.result()
             counts['loaded'] += 1

@@ -17,6 +17,8 @@ from typing import Optional
 import jax
 import jax.numpy as jnp
 
+from uneven_planner.core.program_cache import Program
+
 PATCH_RADIUS = 7.0  # metres, the paper's receding-horizon patch
 
 
@@ -70,9 +72,8 @@ def height(terrain: FourierTerrain, x: jax.Array, y: jax.Array) -> jax.Array:
     return height_and_gradient(terrain, x, y)[0]
 
 
-@jax.jit
-def series_height(terrain: FourierTerrain, x: jax.Array, y: jax.Array) -> jax.Array:
-    """The Fourier series alone (no residual spline) at world (x, y), jitted once per shape.
+def _series_height(terrain: FourierTerrain, x: jax.Array, y: jax.Array) -> jax.Array:
+    """The Fourier series alone (no residual spline) at world (x, y), a Program per shape.
 
     The smooth part of the model, against which the cycle measures how far observed ground
     departs from it (``nav.coverage.model_residual``).
@@ -84,13 +85,13 @@ def series_height(terrain: FourierTerrain, x: jax.Array, y: jax.Array) -> jax.Ar
     return jnp.cos(pc) @ terrain.a + jnp.sin(ps) @ terrain.b
 
 
-@jax.jit
-def height_and_gradient(terrain: FourierTerrain, x: jax.Array,
-                        y: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+def _height_and_gradient(terrain: FourierTerrain, x: jax.Array,
+                         y: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
     """Height and its analytic gradient (z, dz/dx, dz/dy) at world (x, y).
 
     The gradient reuses the sines and cosines of the height, so it costs one evaluation.
-    Jitted (once per shape): op-by-op dispatch cost milliseconds per call on the replan path.
+    A Program (once per shape, loaded on later starts): op-by-op dispatch cost milliseconds
+    per call on the replan path.
     """
     u = jnp.asarray(x) - terrain.center[0]
     v = jnp.asarray(y) - terrain.center[1]
@@ -107,6 +108,10 @@ def height_and_gradient(terrain: FourierTerrain, x: jax.Array,
         r, rx, ry = residual_and_gradient(terrain.residual, x, y)
         z, dzdx, dzdy = z + r, dzdx + rx, dzdy + ry
     return z, dzdx, dzdy
+
+
+series_height = Program(_series_height, 'series_height')
+height_and_gradient = Program(_height_and_gradient, 'height_and_gradient')
 
 
 def _bspline_weights(t: jax.Array) -> tuple[list, list]:

@@ -34,6 +34,7 @@ import optax
 from scipy import ndimage
 
 from uneven_planner.core import pose as pose_model
+from uneven_planner.core.program_cache import Program
 from uneven_planner.core.terrain import FourierTerrain, height, PATCH_RADIUS, Residual
 
 DEFAULT_FREQUENCIES = 100
@@ -139,7 +140,7 @@ def _lattice_sum_index(ab: np.ndarray, i_max: int, width: int) -> tuple[np.ndarr
 
 @lru_cache(maxsize=8)
 def _ridge_solver(num_frequencies: int):
-    """Jitted ridge solve: (P, 4) rows u, v, z, w, dk, ridge -> (cos_freqs, a, sin_freqs, b).
+    """Ridge solve Program: (P, 4) rows u, v, z, w, dk, ridge -> (cos_freqs, a, sin_freqs, b).
 
     The N-frequency lattice's index tables are baked into the compiled function as constants.
     """
@@ -161,7 +162,6 @@ def _ridge_solver(num_frequencies: int):
             out.append(out[-1] * e)
         return out
 
-    @jax.jit
     def solve(data: jax.Array, dk: jax.Array, ridge: jax.Array) -> jax.Array:
         u, v, z, w = data[:, 0], data[:, 1], data[:, 2], data[:, 3]
         total = jnp.sum(w)
@@ -188,7 +188,7 @@ def _ridge_solver(num_frequencies: int):
         # Row 0 of the lattice is the zero frequency: its cosine is the constant 1.
         return dk * lattice[:n], coef[:n].at[0].add(mean), dk * lattice[1:n + 1], coef[n:]
 
-    return solve
+    return Program(solve, 'ridge_solve', n)
 
 
 def fit_ridge(points, center, radius: float = PATCH_RADIUS,

@@ -12,13 +12,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import functools
-from typing import Any, Union
+from typing import Any, Optional, Union
 
 import jax
 from jax.custom_derivatives import SymbolicZero
 import jax.numpy as jnp
 
 from uneven_planner.core.pose.elementwise import _barrier
+from uneven_planner.core.program_cache import Program
 from uneven_planner.core.terrain import FourierTerrain, height_and_gradient, PATCH_RADIUS
 
 GRID_RESOLUTION = 0.05  # metres
@@ -45,7 +46,6 @@ class TerrainGrid:
 Terrain = Union[FourierTerrain, TerrainGrid]
 
 
-@functools.partial(jax.jit, static_argnames=('resolution', 'half_size', 'table_dtype'))
 def terrain_grid(terrain: FourierTerrain, resolution: float = GRID_RESOLUTION,
                  half_size: float = GRID_HALF_SIZE, table_dtype: Any = None) -> TerrainGrid:
     """Tabulate the terrain model around its centre, exactly, with separable matrix products.
@@ -62,8 +62,24 @@ def terrain_grid(terrain: FourierTerrain, resolution: float = GRID_RESOLUTION,
     3-tap stencils of the control values.
 
     ``table_dtype`` (e.g. float32, 2-4x faster) is the dtype the table is built in; it is
-    returned in the terrain's dtype, with its origin computed in that dtype.
+    returned in the terrain's dtype, with its origin computed in that dtype. A Program per
+    ``resolution``, ``half_size`` and ``table_dtype``.
     """
+    build = None if table_dtype is None else jnp.dtype(table_dtype).name
+    return _grid_program(float(resolution), float(half_size), build)(terrain)
+
+
+@functools.lru_cache(maxsize=16)
+def _grid_program(resolution: float, half_size: float, table_dtype: Optional[str]) -> Program:
+    """The tabulation's Program for one resolution, half size and table dtype."""
+    return Program(functools.partial(_tabulate, resolution=resolution, half_size=half_size,
+                                     table_dtype=table_dtype),
+                   'terrain_grid', (resolution, half_size, str(table_dtype)))
+
+
+def _tabulate(terrain: FourierTerrain, resolution: float, half_size: float,
+              table_dtype: Optional[str]) -> TerrainGrid:
+    """:func:`terrain_grid`'s body, traced once per :func:`_grid_program`."""
     dtype = terrain.a.dtype
     build = dtype if table_dtype is None else jnp.dtype(table_dtype)
     residual = terrain.residual
