@@ -83,11 +83,14 @@ def rotation_matrix(roll: jax.Array, pitch: jax.Array, yaw: jax.Array,
 
 
 def com_world(z: jax.Array, roll: jax.Array, pitch: jax.Array, yaw: jax.Array, x: jax.Array,
-              y: jax.Array, vehicle: Vehicle) -> jax.Array:
-    """World centre of mass (..., 3) of the vehicle whose base_link is at (x, y, z, rpy)."""
-    rot = rotation_matrix(roll, pitch, yaw)
-    origin = jnp.stack(jnp.broadcast_arrays(x, y, z), axis=-1)
-    return origin + rot @ jnp.asarray(vehicle.com, dtype=rot.dtype)
+              y: jax.Array, vehicle: Vehicle, xp: Any = jnp) -> jax.Array:
+    """World centre of mass (..., 3) of the vehicle whose base_link is at (x, y, z, rpy).
+
+    ``xp`` is the array module, as for :func:`rotation_matrix`.
+    """
+    rot = rotation_matrix(roll, pitch, yaw, xp=xp)
+    origin = xp.stack(xp.broadcast_arrays(x, y, z), axis=-1)
+    return origin + rot @ xp.asarray(vehicle.com, dtype=rot.dtype)
 
 
 def stability_cost(theta: jax.Array, epsilon: float, w_theta: float) -> jax.Array:

@@ -90,8 +90,8 @@ def braking_margins(poses: Any, pos: np.ndarray, yaw: np.ndarray, vel: np.ndarra
     planar = normal - decel * along
     accel = np.column_stack([planar, np.zeros(len(planar))])
     pos, yaw = np.asarray(pos, dtype=float), np.asarray(yaw, dtype=float)
-    com = com_world(jnp.asarray(poses.z, dtype=float), jnp.asarray(poses.roll, dtype=float),
-                    jnp.asarray(poses.pitch, dtype=float), jnp.asarray(yaw),
-                    jnp.asarray(pos[:, 0]), jnp.asarray(pos[:, 1]), vehicle)
+    com = com_world(np.asarray(poses.z, dtype=float), np.asarray(poses.roll, dtype=float),
+                    np.asarray(poses.pitch, dtype=float), yaw, pos[:, 0], pos[:, 1], vehicle,
+                    xp=np)  # NumPy: eager jax.numpy would compile anew for each pose count
     theta = _margins(jnp.asarray(poses.contacts, dtype=float), com, jnp.asarray(accel))
     return np.degrees(np.asarray(theta)).min(axis=1)
