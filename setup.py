@@ -11,6 +11,9 @@ CORE = [
     'scipy>=1.11',
     'jax>=0.4.30,<0.11',
     'flatbuffers>=24.3',  # jax.export's serialisation (the planner's program cache)
+    # 0.7.0 takes 1.2 s to import on these machines (0.6.0: 8 ms), on every start of a node or
+    # command; JAX needs >= 0.5.
+    'ml_dtypes>=0.5,<0.7',
     'optax>=0.2.3',
     'qpsolvers>=4.3',
     'osqp>=1.0',
