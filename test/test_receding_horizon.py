@@ -92,6 +92,9 @@ class KinematicPlanner:
         theta = result.theta if self.recheck is None else self.recheck
         return SimpleNamespace(theta=theta, pose=result.poses)
 
+    def prepare(self, terrain):
+        return terrain
+
     def at_rest(self, terrain, x, y, yaw):
         x, y, yaw = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, yaw)))
         if self.rest is not None:

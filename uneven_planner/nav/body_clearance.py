@@ -1,6 +1,7 @@
 """The body-clearance gate: the chassis' underside clears the ground along a motion.
 
-The ground under the underside is the terrain model, the fit the pose was predicted on.
+The ground under the underside is the terrain model, the fit the pose was predicted on, as
+the planner tabulated it for the pose solver (``Planner.prepare``).
 Not also the map's highest point per cell: a gate that took it stopped the robot on the
 campaign's rocks and gully courses (2026-12-20, c7405d1: predicted clearances of -5 to 5 cm
 where a85a853 had driven through with no chassis contact); the map's cells carry the LiDAR's
@@ -15,19 +16,21 @@ from typing import Any, Optional
 import numpy as np
 
 from uneven_planner.core.clearance import body_clearance
-from uneven_planner.core.terrain import FourierTerrain, height
+from uneven_planner.core.pose import surface_height, Terrain
 from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.gates import Status
 
 _BLOCK = 2048  # model heights are looked up in blocks of this many points
 
 
-def model_heights(terrain: FourierTerrain, xy: np.ndarray) -> np.ndarray:
+def model_heights(terrain: Terrain, xy: np.ndarray) -> np.ndarray:
     """Return the terrain model's height at (M, 2) points.
 
-    In blocks of ``_BLOCK`` points (the last one padded): one shape, so one compile, which
-    the node's warm-up makes, whatever the plan's length; a new shape would compile on the
-    planning thread and stall it.
+    ``terrain`` is best the planner's tabulation of the fit (``Planner.prepare``): the grid
+    the poses were predicted on, and a lookup ~28x faster than the series. In blocks of
+    ``_BLOCK`` points (the last one padded): one shape, so one compile, which the node's
+    warm-up makes, whatever the plan's length; a new shape would compile on the planning
+    thread and stall it.
     """
     xy = np.asarray(xy, dtype=float).reshape(-1, 2)
     out = np.empty(len(xy))
@@ -36,11 +39,11 @@ def model_heights(terrain: FourierTerrain, xy: np.ndarray) -> np.ndarray:
         part = xy[start:start + _BLOCK]
         block[:len(part)] = part
         out[start:start + len(part)] = np.asarray(
-            height(terrain, block[:, 0], block[:, 1]))[:len(part)]
+            surface_height(terrain, block[:, 0], block[:, 1]))[:len(part)]
     return out
 
 
-def check_body_clearance(terrain: FourierTerrain, pos: np.ndarray, yaw: np.ndarray,
+def check_body_clearance(terrain: Terrain, pos: np.ndarray, yaw: np.ndarray,
                          poses: Any, mask: np.ndarray, limit_m: float, vehicle: Vehicle,
                          what: str) -> Optional[Status]:
     """Return 'unsafe' where the underside comes within ``limit_m`` of the ground, or None.

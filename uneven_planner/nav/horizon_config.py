@@ -207,3 +207,6 @@ class PlannerLike(Protocol):
     def at_rest(self, terrain: FourierTerrain, x: np.ndarray, y: np.ndarray,
                 yaw: np.ndarray) -> tuple[np.ndarray, np.ndarray, Any]:
         """Return (margin deg, residual m, poses: z, roll, pitch, ...) of poses at rest."""
+
+    def prepare(self, terrain: FourierTerrain) -> Any:
+        """Return the terrain as the planner tabulated it for its pose solver."""

@@ -67,7 +67,8 @@ class MotionChecks:
             status = check_misfit(self._misfit(snap['coverage'], pos[mask], snap['slack']),
                                   cfg.max_misfit_m, what)
         if status is None:
-            status = check_body_clearance(snap['terrain'], pos, np.asarray(result.yaw),
+            status = check_body_clearance(self.planner.prepare(snap['terrain']), pos,
+                                          np.asarray(result.yaw),
                                           result.poses, mask, cfg.min_body_clearance_m,
                                           self.vehicle, what)
         if status is None:
@@ -97,7 +98,8 @@ class MotionChecks:
                                  reference.vel, reference.acc, ahead, what)
                 or check_misfit(self._misfit(snap['coverage'], reference.pos[ahead],
                                              snap['slack']), cfg.max_misfit_m, what)
-                or check_body_clearance(terrain, reference.pos, reference.yaw,
+                or check_body_clearance(self.planner.prepare(terrain), reference.pos,
+                                        reference.yaw,
                                         evaluation.pose, ahead, cfg.min_body_clearance_m,
                                         self.vehicle, what)
                 or self._hidden_drop(drops, reference.pos[rest], what)
@@ -145,7 +147,8 @@ class MotionChecks:
                               cfg.min_tipover_deg, cfg.max_residual_m, what)
                 or check_misfit(self._misfit(snap['coverage'], position, snap['slack']),
                                 cfg.max_misfit_m, what)
-                or check_body_clearance(terrain, np.column_stack([x, y]), yaws, poses,
+                or check_body_clearance(self.planner.prepare(terrain),
+                                        np.column_stack([x, y]), yaws, poses,
                                         np.ones(yaws.shape, dtype=bool),
                                         cfg.min_body_clearance_m, self.vehicle, what))
 

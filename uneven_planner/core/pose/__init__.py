@@ -45,13 +45,14 @@ package's own, shared between its files.
 
 from uneven_planner.core.pose.elementwise import rotation
 from uneven_planner.core.pose.grid import (
-    GRID_HALF_SIZE, GRID_RESOLUTION, surface, Terrain, terrain_grid, TerrainGrid)
+    GRID_HALF_SIZE, GRID_RESOLUTION, surface, surface_height, Terrain, terrain_grid,
+    TerrainGrid)
 from uneven_planner.core.pose.predict import (
     Pose, predict_attitude, predict_pose, predict_poses)
 from uneven_planner.core.pose.solver import DEFAULT_MODEL, MODELS
 
 __all__ = [
     'DEFAULT_MODEL', 'GRID_HALF_SIZE', 'GRID_RESOLUTION', 'MODELS', 'Pose', 'predict_attitude',
-    'predict_pose', 'predict_poses', 'rotation', 'surface', 'Terrain', 'terrain_grid',
-    'TerrainGrid',
+    'predict_pose', 'predict_poses', 'rotation', 'surface', 'surface_height', 'Terrain',
+    'terrain_grid', 'TerrainGrid',
 ]
