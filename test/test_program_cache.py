@@ -138,8 +138,11 @@ def test_one_made_before_the_folder_is_set_starts_loading_when_it_is(programs, m
     assert program_cache.counts == {'loaded': 1, 'traced': 1}
 
 
-def test_inside_a_trace_a_program_is_its_function(programs):
-    program = Program(_double, 'double')
+@pytest.mark.parametrize('kept', [True, False])
+def test_inside_a_trace_a_program_is_its_function(programs, monkeypatch, kept):
+    if not kept:  # plain jit: its compiler options would be refused on a nested jit
+        monkeypatch.setattr(program_cache, '_directory', None)
+    program = Program(lambda x, y: _double(x, y), 'double')  # a function jit has not seen
     out = jax.jit(lambda x: program(x, x)['sum'])(np.arange(3.0))
     np.testing.assert_array_equal(out, 3.0 * np.arange(3.0))
     assert program_cache.counts == {'loaded': 0, 'traced': 0} and program.signatures() == 0

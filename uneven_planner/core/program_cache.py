@@ -149,11 +149,11 @@ class Program:
         Called inside another function's trace (an argument is a tracer), it is ``fn``
         itself: the enclosing program holds its operations.
         """
-        if _directory is None:
-            return self._jitted(*args)
         leaves, treedef = jax.tree.flatten(args)
         if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
-            return self._fn(*args)
+            return self._fn(*args)  # jit's compiler options are for top-level programs only
+        if _directory is None:
+            return self._jitted(*args)
         signature = (treedef, tuple(map(_aval_key, leaves)))
         entry = self._calls.get(signature)
         if entry is None:
