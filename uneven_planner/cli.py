@@ -11,7 +11,7 @@ import json
 import os
 import shlex
 import sys
-from typing import Callable, Sequence
+from typing import Callable, Optional, Sequence
 
 from uneven_planner.errors import UserError
 
@@ -168,6 +168,17 @@ def _cmd_bench(args: argparse.Namespace) -> None:
     print(f'wrote {args.out}')
 
 
+def _indices(text: Optional[str]) -> Optional[tuple[int, ...]]:
+    """Parse a comma list of course indices (None: all)."""
+    if text is None:
+        return None
+    try:
+        return tuple(int(part) for part in text.split(',') if part.strip())
+    except ValueError:
+        raise UserError(f'--courses takes a comma list of course numbers, not {text!r}') \
+            from None
+
+
 def _cmd_experiment(args: argparse.Namespace) -> None:
     from uneven_planner.experiments.runner import run_experiment
     campaign = None
@@ -175,7 +186,7 @@ def _cmd_experiment(args: argparse.Namespace) -> None:
         campaign = {'variants': tuple(v.strip() for v in args.variants.split(',') if v.strip()),
                     'sensing': args.sensing, 'jobs': args.jobs, 'timeout_s': args.timeout,
                     'domain_base': args.domain_base, 'localizer': args.localizer,
-                    'kinds': args.kinds,
+                    'kinds': args.kinds, 'only': _indices(args.courses),
                     'command': 'uneven-planner ' + shlex.join(sys.argv[1:])}
         if not args.timeout > 0:
             raise UserError('--timeout must be positive')
@@ -360,6 +371,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--kinds', choices=tuple(COURSE_SETS), default='default',
                    help='closed-loop: the course set: default (rough and smooth kinds, '
                         'seeded directions) or steep (the steep kinds, across the hazard)')
+    p.add_argument('--courses', default=None, metavar='I,J',
+                   help='closed-loop: run only these courses (their numbers in the names, '
+                        'NN_kind_seed, below --pairs)')
     p.set_defaults(func=_cmd_experiment)
 
     p = sub.add_parser('soak', help='load planner_node with full-size clouds: memory growth, '

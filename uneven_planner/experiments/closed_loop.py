@@ -69,6 +69,7 @@ VARIANTS = {
     'no_cs': ('planner', False, {}),
     'no_cb': ('planner', True, {'w_clearance': 0.0}),
     'no_route': ('planner', True, {'route': False}),
+    'no_lane': ('planner', True, {'start_lane_half_width': 0.0}),
     'paper': ('planner', True, {'terrain_model': 'fourier', 'num_frequencies': 100,
                                 'pose_model': 'paper'}),
     'baseline': ('baseline', True, {}),
@@ -221,14 +222,18 @@ def _standable_end(kind: str, seed: int, xy: tuple[float, float],
 
 
 def campaign_jobs(courses: int, variants: tuple[str, ...], sensing: str,
-                  localizer: bool = False, kinds: str = 'default') -> list[Job]:
+                  localizer: bool = False, kinds: str = 'default',
+                  only: Optional[tuple[int, ...]] = None) -> list[Job]:
     """The runs in order, course by course; ``both``: noise on, plus ``planner`` without.
 
     ``localizer``: plus ``planner`` with the localiser stand-in (sensing as the first runs);
-    ``kinds``: the course set (``COURSE_SETS``).
+    ``kinds``: the course set (``COURSE_SETS``); ``only``: these course indices (None: all).
     """
     if courses < 1:
         raise UserError('--pairs (courses) must be at least 1')
+    if only is not None and (not only or not all(0 <= i < courses for i in only)):
+        raise UserError(f'--courses must name courses 0..{courses - 1}, got '
+                        f'{",".join(map(str, only)) or "none"}')
     unknown = [v for v in variants if v not in VARIANTS]
     if unknown or not variants:
         raise UserError(f'unknown variant(s) {", ".join(unknown) or "(none given)"}; '
@@ -237,6 +242,8 @@ def campaign_jobs(courses: int, variants: tuple[str, ...], sensing: str,
         raise UserError(f'--sensing must be one of {", ".join(SENSING)}, not {sensing!r}')
     jobs = []
     for index in range(courses):
+        if only is not None and index not in only:
+            continue
         c = course(index, kinds)
         jobs += [Job(c, v, sensing != 'off') for v in variants]
         if sensing == 'both' and 'planner' in variants:
@@ -349,9 +356,13 @@ def run_campaign(out_dir: str, courses: int = DEFAULT_COURSES,
                  variants: tuple[str, ...] = tuple(VARIANTS), sensing: str = 'both',
                  jobs: int = 1, timeout_s: float = 120.0, domain_base: int = DOMAIN_BASE,
                  runner: Runner = run_job, stream: IO[str] = sys.stdout,
-                 command: str = '', localizer: bool = False, kinds: str = 'default') -> dict:
-    """Run (or resume) the campaign; returns rows, summaries, tables (and writes the files)."""
-    plan = campaign_jobs(courses, variants, sensing, localizer, kinds)
+                 command: str = '', localizer: bool = False, kinds: str = 'default',
+                 only: Optional[tuple[int, ...]] = None) -> dict:
+    """Run (or resume) the campaign; returns rows, summaries, tables (and writes the files).
+
+    ``only``: the course indices to run (None: all ``courses``).
+    """
+    plan = campaign_jobs(courses, variants, sensing, localizer, kinds, only)
     if jobs < 1:
         raise UserError('--jobs must be at least 1')
     if not 0 <= domain_base <= 232 - jobs:

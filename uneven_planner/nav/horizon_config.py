@@ -63,6 +63,10 @@ class RecedingHorizonConfig:
         view_max_range: farthest such range (where 1 m of range still holds a ring).
         view_sweep: a cell whose range in view varied this much has been crossed by the
             rings; with no return in it, it is hidden.
+        start_lane_half_width: ground never in view round the start (the LiDAR's blind disc
+            where the view began, ``nav.start_lane``) may carry the body only this close to
+            the line ahead of the start pose; plans that need more first creep straight out
+            of the disc along it (0: never-seen ground is given the benefit of the doubt).
         min_body_clearance_m: the chassis' underside at every predicted pose of a plan (the
             checked part) stands at least this high above the terrain model (0: not
             checked).
@@ -133,6 +137,7 @@ class RecedingHorizonConfig:
     view_min_range: float = 2.6
     view_max_range: float = 4.5
     view_sweep: float = 1.0
+    start_lane_half_width: float = 0.45
     hidden_drop_m: float = 0.2
     hidden_drop_radius: float = 1.5
     hidden_drop_clearance: float = 0.4
@@ -171,7 +176,7 @@ class RecedingHorizonConfig:
                 raise ValueError(f'{name} must be in [0, 1], got {getattr(self, name)!r}')
         for name in ('min_tipover_deg', 'replan_lead_s', 'refit_distance', 'max_start_accel',
                      'nominal_speed', 'view_min_range', 'hidden_drop_clearance',
-                     'min_body_clearance_m'):
+                     'min_body_clearance_m', 'start_lane_half_width'):
             value = getattr(self, name)
             if not math.isfinite(value) or value < 0.0:
                 raise ValueError(f'{name} must be >= 0, got {value!r}')

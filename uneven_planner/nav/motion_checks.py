@@ -4,8 +4,9 @@
 on each motion before and while the robot drives it: the margins, residual and attitude
 (``nav.gates``), the margin under braking (``nav.braking``), the terrain misfit around the
 path and the chassis' clearance (``nav.body_clearance``), hidden drops and hidden ground
-(``nav.occlusion``), and at rest the turn onto a plan or onto the goal's heading. Each
-returns why a motion is refused, or None. It is rebuilt when the settings change.
+(``nav.occlusion``), never-seen ground off the start lane (``nav.start_lane``), and at rest
+the turn onto a plan or onto the goal's heading. Each returns why a motion is refused, or
+None. It is rebuilt when the settings change.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from uneven_planner.nav.occlusion import HiddenDrops
 from uneven_planner.nav.reference import Reference
 
 MOVING = 0.05  # m/s: a start this fast keeps the body's heading (it may be reversing)
-_TURN_STEP = math.radians(10.0)  # a turn in place shorter than this is not swept
+TURN_STEP = math.radians(10.0)  # a turn in place shorter than this is not swept
 _TURN_SAMPLES = 19  # headings of that sweep, <= 10 deg apart (one shape: compiled once)
 
 
@@ -43,6 +44,9 @@ class MotionChecks:
         self.vehicle = vehicle
         self._footprint = footprint_reach(vehicle)
         self._wheels = vehicle.wheel_centers()[:, :2]
+        corners = np.array([[1.0, 1.0], [1.0, -1.0], [-1.0, 1.0], [-1.0, -1.0]])
+        self._body = np.vstack([self._wheels, corners * [vehicle.chassis_half_length,
+                                                         vehicle.chassis_half_width]])
 
     def check_plan(self, result: Any, mask: np.ndarray, snap: dict,
                    drops: Optional[HiddenDrops], what: str, seen: np.ndarray,
@@ -53,8 +57,9 @@ class MotionChecks:
         Margins, residual and attitude over ``mask`` (``nav.gates.check_result``), the margin
         under braking, the misfit around its path (footprint dilated by the tracking error),
         the chassis' clearance over ``mask`` (``nav.body_clearance``), no hidden drop along
-        all of it, and no wheel on hidden ground over ``seen`` (for a back-off also none on
-        unobserved ground).
+        all of it, no wheel on hidden ground over ``seen`` (for a back-off also none on
+        unobserved ground), and, going forward, the body off never-seen ground outside the
+        start lane over ``mask``.
         """
         cfg = self.config
         status, margin, residual = check_result(result, mask, cfg.min_tipover_deg,
@@ -76,6 +81,8 @@ class MotionChecks:
         if status is None:
             status = self.unseen(snap, pos[seen], np.asarray(result.yaw)[seen], what,
                                  backing=backing)
+        if status is None and not backing:
+            status = self.off_lane(snap, pos[mask], np.asarray(result.yaw)[mask], what)
         return status, margin, residual
 
     def recheck(self, now: float, reference: Optional[Reference], terrain: FourierTerrain,
@@ -104,7 +111,9 @@ class MotionChecks:
                                         self.vehicle, what)
                 or self._hidden_drop(drops, reference.pos[rest], what)
                 or self.unseen(snap, reference.pos[soon], reference.yaw[soon], what,
-                               backing=reference.backing))
+                               backing=reference.backing)
+                or (None if reference.backing else
+                    self.off_lane(snap, reference.pos[ahead], reference.yaw[ahead], what)))
 
     def turn_in_place(self, terrain: FourierTerrain, snap: dict, start: Sequence[float],
                       yaw: float, result: Any) -> Optional[Status]:
@@ -135,7 +144,7 @@ class MotionChecks:
         """
         cfg = self.config
         turn = (target - yaw + math.pi) % (2 * math.pi) - math.pi
-        if abs(turn) < _TURN_STEP:
+        if abs(turn) < TURN_STEP:
             return None
         yaws = yaw + turn * np.linspace(0.0, 1.0, _TURN_SAMPLES)
         x, y = np.full(yaws.shape, float(start[0])), np.full(yaws.shape, float(start[1]))
@@ -150,7 +159,8 @@ class MotionChecks:
                 or check_body_clearance(self.planner.prepare(terrain),
                                         np.column_stack([x, y]), yaws, poses,
                                         np.ones(yaws.shape, dtype=bool),
-                                        cfg.min_body_clearance_m, self.vehicle, what))
+                                        cfg.min_body_clearance_m, self.vehicle, what)
+                or self.off_lane(snap, np.column_stack([x, y]), yaws, what))
 
     def unseen(self, snap: dict, pos: np.ndarray, yaw: np.ndarray, what: str,
                backing: bool = False) -> Optional[Status]:
@@ -177,12 +187,37 @@ class MotionChecks:
         x, y = wheels[int(np.argmax(bad))]
         return Status('unsafe', f'a wheel would stand on {kind} at ({x:.2f}, {y:.2f}) {what}')
 
+    def off_lane(self, snap: dict, pos: np.ndarray, yaw: np.ndarray,
+                 what: str) -> Optional[Status]:
+        """Return 'unsafe' where the body at the poses meets never-seen ground off the lane.
+
+        The body: its wheel centres and the chassis' corners; never-seen: the cells of the
+        blind disc where the view began that no view reached and no return hit
+        (``nav.occlusion``); the lane: ``nav.start_lane``'s, narrowed by the tracking error.
+        """
+        lane, hidden = snap['lane'], snap['hidden']
+        if lane is None or hidden is None or not hidden.never.any() or len(pos) == 0:
+            return None
+        points = self._points(self._body, np.asarray(pos)[:, :2], np.asarray(yaw))
+        bad = hidden.never_at(points) & ~lane.contains(points, snap['slack'])
+        if not bad.any():
+            return None
+        x, y = points[int(np.argmax(bad))]
+        return Status('unsafe', f'the body would cross ground never in view at ({x:.2f}, '
+                      f'{y:.2f}) {what}, off the {lane.half_width:g} m lane the robot '
+                      'started facing (the LiDAR cannot see the ground round its start)')
+
     def wheel_points(self, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
         """Return the (M * 4, 2) wheel centres of the (M, 2) poses with headings ``yaw``."""
+        return self._points(self._wheels, xy, yaw)
+
+    @staticmethod
+    def _points(offsets: np.ndarray, xy: np.ndarray, yaw: np.ndarray) -> np.ndarray:
+        """Return the (M * B, 2) odom points of the (B, 2) body ``offsets`` at M poses."""
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
-        wx, wy = self._wheels[:, 0][None], self._wheels[:, 1][None]
-        wheels = np.stack([xy[:, :1] + c * wx - s * wy, xy[:, 1:2] + s * wx + c * wy], -1)
-        return wheels.reshape(-1, 2)
+        bx, by = offsets[:, 0][None], offsets[:, 1][None]
+        points = np.stack([xy[:, :1] + c * bx - s * by, xy[:, 1:2] + s * bx + c * by], -1)
+        return points.reshape(-1, 2)
 
     def _misfit(self, coverage: CoverageGrid, pos: np.ndarray, slack: float) -> float:
         """Return the largest model misfit within the footprint (plus ``slack``) of positions."""

@@ -18,7 +18,9 @@ more than ``drop_m`` below the lowest before it: a step whose shadow is wide eno
 fit to bridge it with a gentle slope, both sides seen, is as deep as its two sides say (the
 ground behind a boulder, level with the ground in front of it, is not). Cells never
 in view (the blind disc at the start, the rings' gaps at range, ground the robot passed at a
-constant range) get the benefit of the doubt.
+constant range) get the benefit of the doubt, except those of the blind disc round the point
+the view began from (:attr:`HiddenCells.never`): no view ever reached them, and
+``nav.start_lane`` keeps the robot on the lane it was put down facing until it has left them.
 
 Drops are latched: :meth:`ViewHistory.latch` keeps the cells of every drop found, with its
 depth, in the odom grid until the ground there is hit, so a drop whose evidence is lost in
@@ -117,12 +119,14 @@ class HiddenCells:
     (hidden or never in view), ``open`` the hidden cells of shadows that run into ground
     never in view or off the patch (no observed ground closes them: how deep they go is not
     bounded by anything seen), ``latched`` the depth (m, 0: none) of drops found earlier
-    whose cells are still empty.
+    whose cells are still empty, ``never`` the empty cells of the blind disc round the first
+    viewpoint that were never in view.
     """
 
     def __init__(self, mask: np.ndarray, empty: np.ndarray, origin: np.ndarray,
                  cell: float, latched: Optional[np.ndarray] = None,
-                 open_: Optional[np.ndarray] = None) -> None:
+                 open_: Optional[np.ndarray] = None,
+                 never: Optional[np.ndarray] = None) -> None:
         """Keep the (S, S) masks, the grid's index origin and its cell edge."""
         self.mask = mask
         self.empty = empty
@@ -130,6 +134,7 @@ class HiddenCells:
         self.cell = cell
         self.latched = np.zeros(mask.shape) if latched is None else latched
         self.open = np.zeros(mask.shape, dtype=bool) if open_ is None else open_
+        self.never = np.zeros(mask.shape, dtype=bool) if never is None else never
         self._sets: dict[bool, CellSet] = {}
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -146,6 +151,15 @@ class HiddenCells:
             self._sets[open_only] = CellSet(self.open if open_only else self.mask,
                                             self.origin, self.cell)
         return self._sets[open_only].near(xy, within)
+
+    def never_at(self, xy: np.ndarray) -> np.ndarray:
+        """Tell, for each of the (M, 2+) odom points, whether it lies on a ``never`` cell."""
+        xy = np.asarray(xy, dtype=float).reshape(len(xy), -1)
+        out = np.zeros(len(xy), dtype=bool)
+        if len(xy) and self.never.any():
+            ij, inside = self.index(xy)
+            out[inside] = self.never[ij[inside, 0], ij[inside, 1]]
+        return out
 
     def steps(self, points: np.ndarray, viewpoint: np.ndarray, radius: float) -> np.ndarray:
         """Return, per grid cell, how far the ground beyond a hidden cell lies below it (m).
@@ -238,6 +252,7 @@ class ViewHistory:
     def clear(self) -> None:
         """Forget every view (e.g. when the map is cleared)."""
         self._origin: Optional[np.ndarray] = None
+        self.start: Optional[np.ndarray] = None  # (x, y, heading) of the first view
         size = 2 * self._n
         self._near = np.full((size, size), np.inf)
         self._far = np.full((size, size), -np.inf)
@@ -272,11 +287,18 @@ class ViewHistory:
         gy = (self._origin[1] + offsets + 0.5) * self.cell
         return gx[:, None], gy[None, :]
 
-    def observe(self, robot_xy: np.ndarray) -> None:
-        """Record that the LiDAR looked from ``robot_xy`` (odom x, y of the sensor)."""
+    def observe(self, robot_xy: np.ndarray, heading: float = 0.0) -> None:
+        """Record that the LiDAR looked from ``robot_xy`` (odom x, y of the sensor).
+
+        The first view since :meth:`clear` keeps its point and the robot's ``heading`` as
+        :attr:`start`.
+        """
         robot = np.asarray(robot_xy, dtype=float).reshape(-1)[:2]
-        if not np.all(np.isfinite(robot)):
-            raise ValueError(f'robot position must be finite, got {robot_xy!r}')
+        if not np.all(np.isfinite(robot)) or not math.isfinite(heading):
+            raise ValueError(f'robot position and heading must be finite, got {robot_xy!r}, '
+                             f'{heading!r}')
+        if self.start is None:
+            self.start = np.array([robot[0], robot[1], float(heading)])
         self._follow(robot)
         gx, gy = self._centres()
         reach = np.hypot(gx - robot[0], gy - robot[1])
@@ -288,7 +310,8 @@ class ViewHistory:
         """Return the cells swept by the view that hold none of the (M, 2+) points.
 
         Only cells inside the disc of ``radius`` around ``center`` (that the points cover,
-        the terrain patch) can be hidden.
+        the terrain patch) can be hidden, or ``never``: within ``min_range`` of
+        :attr:`start`, never in view, no return.
         """
         if self._origin is None:
             none = np.zeros((0, 0), dtype=bool)
@@ -301,6 +324,8 @@ class ViewHistory:
         ij, inside = cells.index(points)
         cells.empty[ij[inside, 0], ij[inside, 1]] = False
         cells.mask = (self._far - self._near >= self.sweep) & cells.empty
+        start_disc = np.hypot(gx - self.start[0], gy - self.start[1]) <= self.min_range
+        cells.never = cells.empty & np.isinf(self._near) & start_disc
         if cells.mask.any():
             labels, _ = ndimage.label(cells.mask, structure=np.ones((3, 3), dtype=bool))
             unswept = (cells.empty & ~cells.mask) | ~in_disc

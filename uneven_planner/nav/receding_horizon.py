@@ -48,7 +48,7 @@ thread runs ``cycle``.
 from __future__ import annotations
 
 import math
-from typing import Optional
+from typing import Any, Optional
 
 import numpy as np
 
@@ -62,14 +62,15 @@ from uneven_planner.nav.cycle_report import CycleReport
 from uneven_planner.nav.gates import Status
 from uneven_planner.nav.give_up import give_up_status
 from uneven_planner.nav.goal_heading import heading_error, refusal_note
-from uneven_planner.nav.local_goal import choose_local_goal
-from uneven_planner.nav.motion_checks import MOVING
+from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
+from uneven_planner.nav.motion_checks import MOVING, TURN_STEP
 from uneven_planner.nav.occlusion import HiddenDrops
 from uneven_planner.nav.plan_start import plan_start
 from uneven_planner.nav.pose_history import footprint_points, OdomLike
 from uneven_planner.nav.recovery import plan_back_off
 from uneven_planner.nav.reference import Reference
 from uneven_planner.nav.route import route_field, RouteConfig, RouteField
+from uneven_planner.nav.start_lane import StartLane
 from uneven_planner.nav.terrain_patch import blocked_test, fit_patch, measure_fit
 
 
@@ -120,10 +121,9 @@ class RecedingHorizonPlanner(CycleOutcomes):
         kept = self._checks.recheck(now, reference, terrain, snap, drops, base)
         # A plan to a goal since replaced is re-planned from, never fallen back on.
         fallback = None if snap['old_goal_plan'] else reference
-        start_time, start_pos, start_vel, start_acc, start_yaw = plan_start(
-            now, odom, self._accel, reference, self._latencies.lead(cfg.replan_lead_s),
-            cfg.max_tracking_error)
-        local = choose_local_goal(np.asarray(start_pos), goal, coverage, cfg.reach,
+        start = plan_start(now, odom, self._accel, reference,
+                           self._latencies.lead(cfg.replan_lead_s), cfg.max_tracking_error)
+        local = choose_local_goal(np.asarray(start[1]), goal, coverage, cfg.reach,
                                   lambda x, y, yaw: self.planner.at_rest(terrain, x, y, yaw)[:2],
                                   cfg.goal_check_radius, cfg.min_goal_coverage,
                                   cfg.min_progress, cfg.min_tipover_deg, cfg.max_residual_m,
@@ -140,6 +140,39 @@ class RecedingHorizonPlanner(CycleOutcomes):
                     f'{to_goal:.2f} m from the goal'), base)
             return self._keep_or_fail(now, token, kept, fallback, Status(
                 'low_coverage', local.message), base, self._clock() - started)
+        status, result = self._plan_to(local, start, snap, terrain, drops, base)
+        creep = None if status is None else self._creep_goal(snap, local, result, start,
+                                                             terrain, drops)
+        if creep is not None:
+            # Refused off the start lane: creep along it out of the blind disc instead.
+            refused = status
+            status, result = self._plan_to(creep, start, snap, terrain, drops, base)
+            local = creep
+            if status is not None:
+                status = Status(refused.reason, f'{refused.message}; creeping straight out '
+                                f'of the blind disc instead: {status.message}')
+        latency = self._clock() - started
+        if status is not None:
+            return self._keep_or_fail(now, token, kept, fallback, status, base, latency)
+        plan = Reference.from_result(result, start[0], final=local.final)
+        target = ('the goal' if local.final else
+                  f'local goal ({local.point[0]:.2f}, {local.point[1]:.2f})')
+        if creep is local:
+            target += ', straight out of the blind disc round the start'
+        elif local.goal_unsafe is not None:
+            target += ', the closest safe point (the goal is unsafe)'
+        return self._accept(now, token, plan, result,
+                            Status('ok', f'tracking a plan to {target}'), base, latency)
+
+    def _plan_to(self, local: LocalGoal, start: tuple, snap: dict, terrain: FourierTerrain,
+                 drops: Optional[HiddenDrops], base: dict) -> tuple[Optional[Status], Any]:
+        """Solve from ``start`` (``plan_start``'s) to ``local`` and check the plan.
+
+        Returns why it is refused (None: it passed) and the planner's result (None when the
+        solve failed); ``base`` gains the report's fields of the attempt.
+        """
+        cfg = self.config
+        start_time, start_pos, start_vel, start_acc, start_yaw = start
         base.update(local_goal=(float(local.point[0]), float(local.point[1])),
                     is_final=local.final)
         distance = float(np.hypot(*(local.point - np.asarray(start_pos))))
@@ -151,20 +184,16 @@ class RecedingHorizonPlanner(CycleOutcomes):
             horizon = None
         try:
             problem, frame = goal_aligned_problem(
-                tuple(robot), start_pos, start_vel, start_acc, tuple(local.point),
+                tuple(snap['robot']), start_pos, start_vel, start_acc, tuple(local.point),
                 radius=cfg.patch_radius, margin=cfg.patch_margin,
                 half_width=cfg.region_half_width, duration=horizon, start_yaw=start_yaw)
             solve_start = self._clock()
             result = self.planner.plan(terrain, problem, warm=snap['warm'], frame=frame)
             solve_time = self._clock() - solve_start
         except (PlanningError, ProjectionError) as error:
-            return self._keep_or_fail(now, token, kept, fallback,
-                                      Status('infeasible', str(error)), base,
-                                      self._clock() - started)
+            return Status('infeasible', str(error)), None
         except (ValueError, ArithmeticError, RuntimeError) as error:
-            return self._keep_or_fail(now, token, kept, fallback, Status(
-                'planner_error', f'{type(error).__name__}: {error}'), base,
-                self._clock() - started)
+            return Status('planner_error', f'{type(error).__name__}: {error}'), None
         base.update(solve_time_s=solve_time, result=result, start_time=start_time,
                     horizon_s=float(result.times[-1]))
         times = np.asarray(result.times, dtype=float)
@@ -175,17 +204,44 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                                            times <= cfg.observed_horizon_s)
         base.update(min_tipover_deg=margin, max_residual_m=residual)
         if status is None and start_yaw is None and np.hypot(*start_vel) < MOVING:
-            status = self._checks.turn_in_place(terrain, snap, start_pos, odom.yaw, result)
-        latency = self._clock() - started
-        if status is not None:
-            return self._keep_or_fail(now, token, kept, fallback, status, base, latency)
-        plan = Reference.from_result(result, start_time, final=local.final)
-        target = ('the goal' if local.final else
-                  f'local goal ({local.point[0]:.2f}, {local.point[1]:.2f})')
-        if local.goal_unsafe is not None:
-            target += ', the closest safe point (the goal is unsafe)'
-        return self._accept(now, token, plan, result,
-                            Status('ok', f'tracking a plan to {target}'), base, latency)
+            status = self._checks.turn_in_place(terrain, snap, start_pos, snap['odom'].yaw,
+                                                result)
+        return status, result
+
+    def _creep_goal(self, snap: dict, local: LocalGoal, result: Any, start: tuple,
+                    terrain: FourierTerrain,
+                    drops: Optional[HiddenDrops]) -> Optional[LocalGoal]:
+        """Return the start lane's exit as the local goal where a plan must creep to it first.
+
+        Where the plan starts in the lane short of its exit, never-seen ground lies round it,
+        and the plan (or the turn in place onto it) leaves the lane: the local goal is then
+        the exit, or the safe point nearest to it (``nav.local_goal``), never the goal.
+        """
+        cfg, lane, hidden = self.config, snap['lane'], snap['hidden']
+        start_pos, start_yaw = np.asarray(start[1]), start[4]
+        if (lane is None or hidden is None or not hidden.never.any()
+                or not lane.short_of_exit(start_pos)
+                or (local.final and lane.short_of_exit(local.point))):
+            return None
+        if result is not None:
+            yaw = np.asarray(result.yaw)
+            moving = np.flatnonzero(np.hypot(*np.asarray(result.vel).T) >= MOVING)
+            turns = (start_yaw is None and np.hypot(*start[2]) < MOVING and moving.size > 0
+                     and abs(heading_error(float(yaw[moving[0]]), snap['odom'].yaw))
+                     >= TURN_STEP)
+            wheels = self._checks.wheel_points(np.asarray(result.pos)[:, :2], yaw)
+            if not turns and lane.contains(wheels).all():
+                return None  # refused for what the lane does not change
+        creep = choose_local_goal(start_pos, lane.exit_point(), snap['coverage'], cfg.reach,
+                                  lambda x, y, yaw: self.planner.at_rest(terrain, x, y,
+                                                                         yaw)[:2],
+                                  cfg.goal_check_radius, cfg.min_goal_coverage,
+                                  cfg.min_progress, cfg.min_tipover_deg, cfg.max_residual_m,
+                                  cfg.max_misfit_m, self._footprint,
+                                  blocked_test(hidden, drops, self._checks.wheel_points))
+        if creep.point is None:
+            return None
+        return LocalGoal(creep.point, False)
 
     def _snapshot(self, now: float) -> tuple[Optional[Status], dict]:
         """Gate the inputs, update the map and take what the cycle needs (lock taken)."""
@@ -211,10 +267,15 @@ class RecedingHorizonPlanner(CycleOutcomes):
                             if cfg.route else None)
             drops_seen = self.view.latched() if cfg.route else None
             coverage = CoverageGrid(points, robot, cfg.patch_radius, cfg.coverage_cell)
-            hidden = None
+            hidden, lane = None, None
             if cfg.hidden_drop_check:
-                self.view.observe(robot)
+                self.view.observe(robot, odom.yaw)
                 hidden = self.view.hidden(points, robot, cfg.patch_radius)
+                if cfg.start_lane_half_width > 0.0:
+                    lane = StartLane.ahead_of(self.view.start, cfg.start_lane_half_width,
+                                              self.vehicle, cfg.view_min_range, cfg.view_cell)
+                    if drops_seen is not None:  # the route keeps off never-seen ground too
+                        drops_seen = np.vstack([drops_seen, lane.outside(hidden)])
             follower = self._follower
             reference = follower.pending or follower.reference
             # How far the robot is off the plan it follows: every footprint check is
@@ -227,14 +288,15 @@ class RecedingHorizonPlanner(CycleOutcomes):
                 'odom': odom, 'robot': robot, 'goal': self._goal.point.copy(),
                 'reference': reference, 'warm': follower.warm, 'slack': slack,
                 'token': (follower.epoch, self._goal.goal_id), 'coverage': coverage,
-                'map_cells': len(self.map), 'hidden': hidden,
+                'map_cells': len(self.map), 'hidden': hidden, 'lane': lane,
                 'recovering': now < follower.recovering_until, 'turn': self._goal.turn,
                 'old_goal_plan': self._plan_for_old_goal}
 
     def _route(self, snap: dict) -> Optional[RouteField]:
         """Return the route from the robot to the goal over the map (None: ``route`` off).
 
-        It keeps off the hidden drops latched by the cycles before.
+        It keeps off the hidden drops latched by the cycles before, and off never-seen
+        ground outside the start lane.
         """
         if snap['route_points'] is None:
             return None

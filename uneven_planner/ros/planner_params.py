@@ -134,6 +134,9 @@ RECEDING_DESCRIPTIONS = {
                        False),
     'view_sweep': ('range change in view after which a cell with no return is hidden, m',
                    0.01, 20.0, False),
+    'start_lane_half_width': ('ground never in view round the start may carry the body only '
+                              'this close to the line ahead of the start pose, m (0: off)',
+                              0.0, 5.0, True),
     'hidden_drop_m': ('hidden cells are a drop where observed ground nearby lies this far '
                       'below the terrain model, or the ground beyond them this far below the '
                       'ground before them, m', 0.001, 10.0, True),
