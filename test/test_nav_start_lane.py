@@ -74,6 +74,24 @@ def test_never_seen_cells_are_the_first_blind_disc_until_a_view_reaches_them():
     assert view.start is None
 
 
+def test_a_route_keeps_the_body_off_never_seen_ground_but_for_the_lane_ahead():
+    view = ViewHistory(cell=0.2, half_size=8.0, min_range=2.6, max_range=4.5)
+    view.observe(np.zeros(2), 0.0)
+    ground = np.array([[0.1, 0.0, 0.0]])
+    hidden = view.hidden(ground, np.zeros(2), 7.0)
+    lane = StartLane.ahead_of(np.zeros(3), 0.45, VEHICLE, 2.6, 0.2)
+    out = lane.keep_out(hidden, np.array([1.0, 0.0]))
+
+    def kept_out(x, y):
+        return bool((np.hypot(out[:, 0] - x, out[:, 1] - y) < 0.15).any())
+
+    assert not kept_out(2.1, 0.1) and not kept_out(1.1, -0.1)  # the lane ahead of the robot
+    assert kept_out(0.5, 0.1)  # the lane behind it: no plan has room to come back down it
+    assert kept_out(1.1, 0.7) and kept_out(-1.5, 0.0)  # beside the lane, behind the start
+    assert kept_out(2.7, 1.3)  # seen, but within the body's reach of never-seen ground
+    assert not kept_out(3.5, 2.0)  # seen, beyond that reach
+
+
 @pytest.mark.parametrize('goal', [(0.0, 5.0), (1.0, -5.0), (-4.0, 3.0)])
 def test_a_goal_off_the_heading_is_reached_by_creeping_out_of_the_blind_disc_first(level,
                                                                                    goal):

@@ -495,11 +495,8 @@ def test_a_stall_while_new_plans_are_refused_ends_unreachable_with_the_refusal(t
     assert 'infeasible: goal outside the planning bounds' in rh.outcome.message
 
 
-@pytest.mark.parametrize('lane, first', [(0.0, 'low_coverage'), (0.45, 'unsafe')])
-def test_an_unobserved_goal_ends_unreachable(terrain_grid, lane, first):
-    # With the start lane, the ground ahead never seen (the disc's front half) is also
-    # never-seen ground round the start: the way round it is refused before the coverage.
-    rh = make_rh(stuck_time_s=2.0, recoveries=0, start_lane_half_width=lane)
+def test_an_unobserved_goal_ends_unreachable(terrain_grid):
+    rh = make_rh(stuck_time_s=2.0, recoveries=0)
     robot = Robot(terrain_grid, 0.0, 0.0)
     cloud = grid_cloud(terrain_grid, (0.0, 0.0))
     rh.on_odom(robot.state(), 1.0)
@@ -510,7 +507,7 @@ def test_an_unobserved_goal_ends_unreachable(terrain_grid, lane, first):
         rh.on_odom(robot.state(), now)
         rh.on_cloud(cloud[cloud[:, 0] < 0.0], now)
         reasons.append(rh.cycle(now).status.reason)
-    assert reasons[0] == first and reasons[-1] == 'unreachable'
+    assert reasons[0] == 'low_coverage' and reasons[-1] == 'unreachable'
 
 
 @pytest.mark.parametrize('error, reason', [

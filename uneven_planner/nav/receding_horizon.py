@@ -132,6 +132,12 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                   route)
         with self._lock:
             self._last_local = local
+        creep, why = None, None
+        if local.point is None:
+            # Nowhere to go from inside the start lane: leave the blind disc along it first.
+            creep = self._creep_goal(snap, local, start, terrain, drops)
+            why = local.message
+            local = creep or local
         if local.point is None:
             following = fallback is not None and kept is None and now < fallback.end_time
             if local.goal_unsafe is not None and not following:
@@ -141,16 +147,16 @@ class RecedingHorizonPlanner(CycleOutcomes):
             return self._keep_or_fail(now, token, kept, fallback, Status(
                 'low_coverage', local.message), base, self._clock() - started)
         status, result = self._plan_to(local, start, snap, terrain, drops, base)
-        creep = None if status is None else self._creep_goal(snap, local, result, start,
-                                                             terrain, drops)
-        if creep is not None:
-            # Refused off the start lane: creep along it out of the blind disc instead.
-            refused = status
-            status, result = self._plan_to(creep, start, snap, terrain, drops, base)
-            local = creep
-            if status is not None:
-                status = Status(refused.reason, f'{refused.message}; creeping straight out '
-                                f'of the blind disc instead: {status.message}')
+        if status is not None and creep is None and self._leaves_lane(snap, result, start):
+            creep = self._creep_goal(snap, local, start, terrain, drops)
+            if creep is not None:
+                # Refused off the start lane: creep along it out of the blind disc instead.
+                why = status.message
+                status, result = self._plan_to(creep, start, snap, terrain, drops, base)
+                local = creep
+        if status is not None and why is not None:
+            status = Status(status.reason, f'{why}; creeping straight out of the blind disc '
+                            f'instead: {status.message}')
         latency = self._clock() - started
         if status is not None:
             return self._keep_or_fail(now, token, kept, fallback, status, base, latency)
@@ -208,30 +214,38 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                                 result)
         return status, result
 
-    def _creep_goal(self, snap: dict, local: LocalGoal, result: Any, start: tuple,
-                    terrain: FourierTerrain,
-                    drops: Optional[HiddenDrops]) -> Optional[LocalGoal]:
-        """Return the start lane's exit as the local goal where a plan must creep to it first.
+    def _leaves_lane(self, snap: dict, result: Any, start: tuple) -> bool:
+        """Tell whether a plan leaves the start lane: a wheel off it, or a turn in place first.
 
-        Where the plan starts in the lane short of its exit, never-seen ground lies round it,
-        and the plan (or the turn in place onto it) leaves the lane: the local goal is then
-        the exit, or the safe point nearest to it (``nav.local_goal``), never the goal.
+        True also where the solve failed (no plan to judge), False without a lane.
+        """
+        lane = snap['lane']
+        if lane is None:
+            return False
+        if result is None:
+            return True
+        yaw = np.asarray(result.yaw)
+        moving = np.flatnonzero(np.hypot(*np.asarray(result.vel).T) >= MOVING)
+        turns = (start[4] is None and np.hypot(*start[2]) < MOVING and moving.size > 0
+                 and abs(heading_error(float(yaw[moving[0]]), snap['odom'].yaw)) >= TURN_STEP)
+        wheels = self._checks.wheel_points(np.asarray(result.pos)[:, :2], yaw)
+        return turns or not lane.contains(wheels).all()
+
+    def _creep_goal(self, snap: dict, local: LocalGoal, start: tuple, terrain: FourierTerrain,
+                    drops: Optional[HiddenDrops]) -> Optional[LocalGoal]:
+        """Return the start lane's exit as the local goal, where the robot must creep to it.
+
+        Where the plan starts in the lane short of its exit with never-seen ground round it
+        (and the goal is not in the lane before the exit): the exit, or the safe point
+        nearest to it (``nav.local_goal``); never the goal. None elsewhere, or where nothing
+        there is safe to stand on.
         """
         cfg, lane, hidden = self.config, snap['lane'], snap['hidden']
-        start_pos, start_yaw = np.asarray(start[1]), start[4]
+        start_pos = np.asarray(start[1])
         if (lane is None or hidden is None or not hidden.never.any()
                 or not lane.short_of_exit(start_pos)
                 or (local.final and lane.short_of_exit(local.point))):
             return None
-        if result is not None:
-            yaw = np.asarray(result.yaw)
-            moving = np.flatnonzero(np.hypot(*np.asarray(result.vel).T) >= MOVING)
-            turns = (start_yaw is None and np.hypot(*start[2]) < MOVING and moving.size > 0
-                     and abs(heading_error(float(yaw[moving[0]]), snap['odom'].yaw))
-                     >= TURN_STEP)
-            wheels = self._checks.wheel_points(np.asarray(result.pos)[:, :2], yaw)
-            if not turns and lane.contains(wheels).all():
-                return None  # refused for what the lane does not change
         creep = choose_local_goal(start_pos, lane.exit_point(), snap['coverage'], cfg.reach,
                                   lambda x, y, yaw: self.planner.at_rest(terrain, x, y,
                                                                          yaw)[:2],
@@ -239,9 +253,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                   cfg.min_progress, cfg.min_tipover_deg, cfg.max_residual_m,
                                   cfg.max_misfit_m, self._footprint,
                                   blocked_test(hidden, drops, self._checks.wheel_points))
-        if creep.point is None:
-            return None
-        return LocalGoal(creep.point, False)
+        return None if creep.point is None else LocalGoal(creep.point, False)
 
     def _snapshot(self, now: float) -> tuple[Optional[Status], dict]:
         """Gate the inputs, update the map and take what the cycle needs (lock taken)."""
@@ -274,8 +286,6 @@ class RecedingHorizonPlanner(CycleOutcomes):
                 if cfg.start_lane_half_width > 0.0:
                     lane = StartLane.ahead_of(self.view.start, cfg.start_lane_half_width,
                                               self.vehicle, cfg.view_min_range, cfg.view_cell)
-                    if drops_seen is not None:  # the route keeps off never-seen ground too
-                        drops_seen = np.vstack([drops_seen, lane.outside(hidden)])
             follower = self._follower
             reference = follower.pending or follower.reference
             # How far the robot is off the plan it follows: every footprint check is
@@ -285,6 +295,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
                 slack = float(np.hypot(*(follower.reference.state_at(now)[0] - robot)))
             return None, {
                 'points': points, 'route_points': route_points, 'drops_seen': drops_seen,
+                'unseen': None if lane is None or not cfg.route else lane.keep_out(hidden, robot),
                 'odom': odom, 'robot': robot, 'goal': self._goal.point.copy(),
                 'reference': reference, 'warm': follower.warm, 'slack': slack,
                 'token': (follower.epoch, self._goal.goal_id), 'coverage': coverage,
@@ -302,7 +313,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
             return None
         return route_field(snap['route_points'], snap['robot'], snap['goal'],
                            RouteConfig(half_size=self.config.route_half_size),
-                           hazards=snap['drops_seen'])
+                           hazards=snap['drops_seen'], unseen=snap['unseen'])
 
     def _ground(self, snap: dict) -> tuple[FourierTerrain, float, Optional[HiddenDrops]]:
         """Fit the patch, measure its misfit and find the hidden drops (``nav.terrain_patch``).

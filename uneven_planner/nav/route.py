@@ -165,16 +165,17 @@ class RouteField:
 
 
 def _multipliers(costmap: Costmap, hazard: np.ndarray, near: np.ndarray,
-                 config: RouteConfig) -> np.ndarray:
+                 config: RouteConfig, unseen: np.ndarray) -> np.ndarray:
     """Return each cell's step multiplier from its costmap cost (NaN: unknown).
 
     ``hazard`` marks further hazard cells (hidden drops), lethal with the costmap's inscribed
-    margin round them. A cell lethal only by a margin costs as the worst traversable one where
-    ``near`` (within ``escape_radius`` of the robot); a hazard's own cells never do.
+    margin round them; ``unseen`` cells are lethal without a margin. A cell lethal only by a
+    margin costs as the worst traversable one where ``near`` (within ``escape_radius`` of the
+    robot); a hazard's own cells never do.
     """
     cost = costmap.cost
     known = np.isfinite(cost)
-    raw = costmap.lethal | hazard
+    raw = costmap.lethal | hazard | unseen
     lethal = (known & (cost >= LETHAL)) | raw
     if hazard.any():
         margin = config.costmap.inscribed_radius / costmap.grid.cell
@@ -220,13 +221,27 @@ def _bin(points: np.ndarray, center: np.ndarray, half_size: float, cell: float) 
     return Grid(heights, (float(low[0] * cell), float(low[1] * cell)), float(cell))
 
 
+def _mark(grid: Grid, points: Optional[np.ndarray], shape: tuple[int, int]) -> np.ndarray:
+    """Return the (rows, cols) mask of the grid's cells that hold one of the (P, 2) points."""
+    mask = np.zeros(shape, dtype=bool)
+    if points is not None and len(points):
+        points = np.asarray(points, dtype=float).reshape(-1, 2)
+        col = np.floor((points[:, 0] - grid.origin[0]) / grid.cell + 0.5).astype(int)
+        row = np.floor((points[:, 1] - grid.origin[1]) / grid.cell + 0.5).astype(int)
+        inside = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+        mask[row[inside], col[inside]] = True
+    return mask
+
+
 def route_field(points: np.ndarray, start: Sequence[float], goal: Sequence[float],
                 config: RouteConfig = RouteConfig(),
-                hazards: Optional[np.ndarray] = None) -> RouteField:
+                hazards: Optional[np.ndarray] = None,
+                unseen: Optional[np.ndarray] = None) -> RouteField:
     """Return the route from ``start`` to ``goal`` over (M, 3) map cell centres and heights.
 
     ``hazards``: (H, 2) odom points the route keeps off as it does lethal ground (the hidden
-    drops found so far, which the map's heights do not show).
+    drops found so far, which the map's heights do not show); ``unseen``: (U, 2) points of
+    ground it must not cross but may pass close by (never seen, beside the start lane).
     """
     start = np.asarray(start, dtype=float)[:2]
     goal = np.asarray(goal, dtype=float)[:2]
@@ -236,15 +251,9 @@ def route_field(points: np.ndarray, start: Sequence[float], goal: Sequence[float
     n_rows, n_cols = costmap.cost.shape
     cols, rows = np.meshgrid(np.arange(n_cols), np.arange(n_rows))
     centres = grid.centre(rows, cols)
-    hazard = np.zeros((n_rows, n_cols), dtype=bool)
-    if hazards is not None and len(hazards):
-        hazards = np.asarray(hazards, dtype=float).reshape(-1, 2)
-        h_col = np.floor((hazards[:, 0] - grid.origin[0]) / grid.cell + 0.5).astype(int)
-        h_row = np.floor((hazards[:, 1] - grid.origin[1]) / grid.cell + 0.5).astype(int)
-        inside = (h_row >= 0) & (h_row < n_rows) & (h_col >= 0) & (h_col < n_cols)
-        hazard[h_row[inside], h_col[inside]] = True
     near = np.hypot(centres[0] - start[0], centres[1] - start[1]) <= config.escape_radius
-    multiplier = _multipliers(costmap, hazard, near, config)
+    multiplier = _multipliers(costmap, _mark(grid, hazards, (n_rows, n_cols)), near, config,
+                              _mark(grid, unseen, (n_rows, n_cols)))
     sources, targets, weights = _graph(multiplier, grid.cell)
     cells = n_rows * n_cols
     goal_node = cells  # entering the goal: from its cell, or from the edge beyond the window

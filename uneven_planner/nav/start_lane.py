@@ -18,6 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import ndimage
 
 from uneven_planner.core.patch import footprint_reach
 from uneven_planner.core.vehicle import Vehicle
@@ -36,6 +37,7 @@ class StartLane:
     half_width: float
     rear: float  # m behind the start where the lane begins
     exit_distance: float  # m ahead: the ground round a robot standing here was in view
+    reach: float  # m from base_link to the farthest wheel edge or chassis corner
 
     @classmethod
     def ahead_of(cls, start: np.ndarray, half_width: float, vehicle: Vehicle,
@@ -50,7 +52,7 @@ class StartLane:
                     float(np.hypot(vehicle.chassis_half_length, vehicle.chassis_half_width)))
         return cls(float(start[0]), float(start[1]), float(start[2]), float(half_width),
                    vehicle.chassis_half_length + REAR_ROOM_M,
-                   blind_radius + reach + cell * np.sqrt(0.5))
+                   blind_radius + reach + cell * np.sqrt(0.5), reach)
 
     def _local(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the (M,) distances of (M, 2+) odom points along the lane and across it."""
@@ -70,10 +72,20 @@ class StartLane:
         along, _ = self._local(point)
         return bool(self.contains(point)[0] and along[0] < self.exit_distance)
 
-    def outside(self, hidden: HiddenCells) -> np.ndarray:
-        """Return the (N, 2) odom centres of ``hidden``'s never-seen cells off the lane."""
-        centres = (np.argwhere(hidden.never) + hidden.origin + 0.5) * hidden.cell
-        return centres[~self.contains(centres)].reshape(-1, 2)
+    def keep_out(self, hidden: HiddenCells, robot: np.ndarray) -> np.ndarray:
+        """Return the (N, 2) odom centres of the cells a robot's centre must keep off.
+
+        Those within the body's reach of ``hidden``'s never-seen cells, less the lane's ahead
+        of the ``robot`` (x, y): what a route keeps off so that a plan along it keeps the body
+        off that ground (not back down the lane, where a plan has no room to swerve).
+        """
+        if not hidden.never.any():
+            return np.zeros((0, 2))
+        near = ndimage.distance_transform_edt(~hidden.never) * hidden.cell <= self.reach
+        centres = (np.argwhere(near) + hidden.origin + 0.5) * hidden.cell
+        along, _ = self._local(centres)
+        ahead = self.contains(centres) & (along >= self._local(robot)[0][0] - hidden.cell)
+        return centres[~ahead].reshape(-1, 2)
 
     def exit_point(self) -> np.ndarray:
         """Return the odom (x, y) on the lane's centre line at its exit."""
