@@ -33,6 +33,16 @@ TURN_STEP = math.radians(10.0)  # a turn in place shorter than this is not swept
 _TURN_SAMPLES = 19  # headings of that sweep, <= 10 deg apart (one shape: compiled once)
 
 
+def _underway(vel: np.ndarray) -> np.ndarray:
+    """Tell which samples of a plan's (K, 2) velocities come once it first moves.
+
+    Before that the robot stands at the start with its own heading (the plan's yaw there is
+    the heading it leaves in); the turn in place onto it is checked on its own.
+    """
+    moving = np.hypot(*np.asarray(vel).T) >= MOVING
+    return np.cumsum(moving) > 0
+
+
 class MotionChecks:
     """The checks of every motion under one configuration, planner and vehicle."""
 
@@ -82,7 +92,9 @@ class MotionChecks:
             status = self.unseen(snap, pos[seen], np.asarray(result.yaw)[seen], what,
                                  backing=backing)
         if status is None and not backing:
-            status = self.off_lane(snap, pos[mask], np.asarray(result.yaw)[mask], what)
+            underway = mask & _underway(np.asarray(result.vel))
+            status = self.off_lane(snap, pos[underway], np.asarray(result.yaw)[underway],
+                                   what)
         return status, margin, residual
 
     def recheck(self, now: float, reference: Optional[Reference], terrain: FourierTerrain,
@@ -112,8 +124,9 @@ class MotionChecks:
                 or self._hidden_drop(drops, reference.pos[rest], what)
                 or self.unseen(snap, reference.pos[soon], reference.yaw[soon], what,
                                backing=reference.backing)
-                or (None if reference.backing else
-                    self.off_lane(snap, reference.pos[ahead], reference.yaw[ahead], what)))
+                or (None if reference.backing else self.off_lane(
+                    snap, reference.pos[ahead & _underway(reference.vel)],
+                    reference.yaw[ahead & _underway(reference.vel)], what)))
 
     def turn_in_place(self, terrain: FourierTerrain, snap: dict, start: Sequence[float],
                       yaw: float, result: Any) -> Optional[Status]:

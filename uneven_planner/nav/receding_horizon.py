@@ -295,7 +295,9 @@ class RecedingHorizonPlanner(CycleOutcomes):
                 slack = float(np.hypot(*(follower.reference.state_at(now)[0] - robot)))
             return None, {
                 'points': points, 'route_points': route_points, 'drops_seen': drops_seen,
-                'unseen': None if lane is None or not cfg.route else lane.keep_out(hidden, robot),
+                'unseen': (lane.keep_out(hidden, robot)
+                           if lane is not None and cfg.route and not lane.short_of_exit(robot)
+                           else None),
                 'odom': odom, 'robot': robot, 'goal': self._goal.point.copy(),
                 'reference': reference, 'warm': follower.warm, 'slack': slack,
                 'token': (follower.epoch, self._goal.goal_id), 'coverage': coverage,
