@@ -60,6 +60,8 @@ class LocalGoal:
         goal_unsafe: why the observed goal cannot be stood on, or None.
         goal_observed: whether the goal lies within reach on observed ground.
         message: why there is no point (when ``point`` is None).
+        creep: whether ``point`` is the start lane's exit (``nav.start_lane``), planned to
+            from scratch, not from the last plan.
     """
 
     point: Optional[np.ndarray]
@@ -67,6 +69,7 @@ class LocalGoal:
     goal_unsafe: Optional[str] = None
     goal_observed: bool = False
     message: str = ''
+    creep: bool = False
 
 
 def _poses(points: np.ndarray, start: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

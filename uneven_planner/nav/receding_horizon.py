@@ -163,7 +163,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
         plan = Reference.from_result(result, start[0], final=local.final)
         target = ('the goal' if local.final else
                   f'local goal ({local.point[0]:.2f}, {local.point[1]:.2f})')
-        if creep is local:
+        if local.creep:
             target += ', straight out of the blind disc round the start'
         elif local.goal_unsafe is not None:
             target += ', the closest safe point (the goal is unsafe)'
@@ -194,7 +194,9 @@ class RecedingHorizonPlanner(CycleOutcomes):
                 radius=cfg.patch_radius, margin=cfg.patch_margin,
                 half_width=cfg.region_half_width, duration=horizon, start_yaw=start_yaw)
             solve_start = self._clock()
-            result = self.planner.plan(terrain, problem, warm=snap['warm'], frame=frame)
+            # A creep starts cold: warm from a plan that turned off, it would turn off too.
+            warm = None if local.creep else snap['warm']
+            result = self.planner.plan(terrain, problem, warm=warm, frame=frame)
             solve_time = self._clock() - solve_start
         except (PlanningError, ProjectionError) as error:
             return Status('infeasible', str(error)), None
@@ -253,7 +255,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                   cfg.min_progress, cfg.min_tipover_deg, cfg.max_residual_m,
                                   cfg.max_misfit_m, self._footprint,
                                   blocked_test(hidden, drops, self._checks.wheel_points))
-        return None if creep.point is None else LocalGoal(creep.point, False)
+        return None if creep.point is None else LocalGoal(creep.point, False, creep=True)
 
     def _snapshot(self, now: float) -> tuple[Optional[Status], dict]:
         """Gate the inputs, update the map and take what the cycle needs (lock taken)."""
