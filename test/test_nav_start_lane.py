@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 
 from test_receding_horizon import KinematicPlanner, make_rh, Robot, VEHICLE
+from uneven_planner.nav.horizon_config import RecedingHorizonConfig
 from uneven_planner.nav.occlusion import ViewHistory
 from uneven_planner.nav.start_lane import StartLane
 from uneven_planner.sim.terrains import make_terrain
 
 BLIND, RANGE = 2.7, 7.0  # m: the stand-in LiDAR's blind disc and range (view_min_range 2.6)
+LANE = 0.45  # m, start_lane_half_width (off by default)
 
 
 @pytest.fixture(scope='module')
@@ -43,7 +45,7 @@ def body(x, y, yaw):
 
 
 def test_the_lane_runs_ahead_of_the_start_and_exits_beyond_the_blind_disc():
-    lane = StartLane.ahead_of(np.array([1.0, 2.0, math.pi / 2]), 0.45, VEHICLE, 2.6, 0.2)
+    lane = StartLane.ahead_of(np.array([1.0, 2.0, math.pi / 2]), LANE, VEHICLE, 2.6, 0.2)
     assert lane.contains(np.array([[1.0, 2.0], [1.4, 5.0], [0.6, 1.5]])).all()
     assert not lane.contains(np.array([[1.5, 3.0], [1.0, 1.0], [0.5, 8.0]])).any()
     assert not lane.contains(np.array([[1.4, 5.0]]), slack=0.1)[0]
@@ -79,7 +81,7 @@ def test_a_route_keeps_the_body_off_never_seen_ground_but_for_the_lane_ahead():
     view.observe(np.zeros(2), 0.0)
     ground = np.array([[0.1, 0.0, 0.0]])
     hidden = view.hidden(ground, np.zeros(2), 7.0)
-    lane = StartLane.ahead_of(np.zeros(3), 0.45, VEHICLE, 2.6, 0.2)
+    lane = StartLane.ahead_of(np.zeros(3), LANE, VEHICLE, 2.6, 0.2)
     out = lane.keep_out(hidden, np.array([1.0, 0.0]))
 
     def kept_out(x, y):
@@ -97,7 +99,7 @@ def test_a_goal_off_the_heading_is_reached_by_creeping_out_of_the_blind_disc_fir
                                                                                    goal):
     # From rest, facing +x, with nothing seen within BLIND: every pose the robot drives keeps
     # its body either in the lane ahead of the start or on ground some view has reached.
-    rh = make_rh(KinematicPlanner())
+    rh = make_rh(KinematicPlanner(), start_lane_half_width=LANE)
     robot = Robot(level, 0.0, 0.0, yaw=0.0)
     lane = StartLane.ahead_of(np.zeros(3), rh.config.start_lane_half_width, VEHICLE,
                               rh.config.view_min_range, rh.config.view_cell)
@@ -130,8 +132,10 @@ def test_a_goal_off_the_heading_is_reached_by_creeping_out_of_the_blind_disc_fir
 
 
 def test_without_the_lane_the_first_plan_turns_off_at_once(level):
-    # start_lane_half_width 0: the old benefit of the doubt, the plan heads for the goal.
-    for half_width, creeps in ((0.0, False), (0.45, True)):
+    # start_lane_half_width 0 (the default): the benefit of the doubt, the plan heads for
+    # the goal.
+    assert RecedingHorizonConfig().start_lane_half_width == 0.0
+    for half_width, creeps in ((0.0, False), (LANE, True)):
         rh = make_rh(KinematicPlanner(), start_lane_half_width=half_width)
         rh.on_odom(Robot(level, 0.0, 0.0).state(), 1.0)
         rh.on_cloud(lidar(level, 0.0, 0.0), 1.0)
@@ -144,7 +148,7 @@ def test_without_the_lane_the_first_plan_turns_off_at_once(level):
 
 
 def test_a_goal_straight_ahead_plans_as_before(level):
-    rh = make_rh(KinematicPlanner())
+    rh = make_rh(KinematicPlanner(), start_lane_half_width=LANE)
     rh.on_odom(Robot(level, 0.0, 0.0).state(), 1.0)
     rh.on_cloud(lidar(level, 0.0, 0.0), 1.0)
     rh.set_goal((5.0, 0.0), 1.0)
@@ -158,7 +162,7 @@ def test_a_blocked_lane_stops_the_robot_saying_why(level):
     # nowhere to go and no plan may turn off across never-seen ground.
     heights = np.where(np.abs(np.asarray(level.xs)[None, :] - 3.2) < 0.4, 1.0, 0.0)
     grid = replace(level, heights=np.broadcast_to(heights, level.heights.shape).copy())
-    rh = make_rh(KinematicPlanner())
+    rh = make_rh(KinematicPlanner(), start_lane_half_width=LANE)
     rh.on_odom(Robot(grid, 0.0, 0.0).state(), 1.0)
     rh.on_cloud(lidar(grid, 0.0, 0.0), 1.0)
     rh.set_goal((0.0, 5.0), 1.0)
