@@ -69,7 +69,7 @@ VARIANTS = {
     'no_cs': ('planner', False, {}),
     'no_cb': ('planner', True, {'w_clearance': 0.0}),
     'no_route': ('planner', True, {'route': False}),
-    'lane': ('planner', True, {'start_lane_half_width': 0.45}),
+    'no_lane': ('planner', True, {'start_lane_half_width': 0.0}),
     'paper': ('planner', True, {'terrain_model': 'fourier', 'num_frequencies': 100,
                                 'pose_model': 'paper'}),
     'baseline': ('baseline', True, {}),
