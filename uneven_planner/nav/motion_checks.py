@@ -43,6 +43,12 @@ def _underway(vel: np.ndarray) -> np.ndarray:
     return np.cumsum(moving) > 0
 
 
+def departure_yaw(result: Any) -> Optional[float]:
+    """Return a plan's heading where it first moves (None: it never does)."""
+    moving = np.flatnonzero(np.hypot(*np.asarray(result.vel).T) >= MOVING)
+    return None if moving.size == 0 else float(np.asarray(result.yaw)[moving[0]])
+
+
 class MotionChecks:
     """The checks of every motion under one configuration, planner and vehicle."""
 
@@ -111,6 +117,7 @@ class MotionChecks:
         what = 'ahead of the followed plan on the newest terrain'
         rest = reference.ahead(now, math.inf)
         soon = reference.ahead(now, cfg.observed_horizon_s)
+        going = ahead & _underway(reference.vel)
         return (check_margins(margin, residual, cfg.min_tipover_deg, cfg.max_residual_m, what)
                 or check_attitude(evaluation.pose, ahead, cfg.max_attitude_deg, what)
                 or self._braking(evaluation.pose, reference.pos, reference.yaw,
@@ -124,9 +131,8 @@ class MotionChecks:
                 or self._hidden_drop(drops, reference.pos[rest], what)
                 or self.unseen(snap, reference.pos[soon], reference.yaw[soon], what,
                                backing=reference.backing)
-                or (None if reference.backing else self.off_lane(
-                    snap, reference.pos[ahead & _underway(reference.vel)],
-                    reference.yaw[ahead & _underway(reference.vel)], what)))
+                or (None if reference.backing else
+                    self.off_lane(snap, reference.pos[going], reference.yaw[going], what)))
 
     def turn_in_place(self, terrain: FourierTerrain, snap: dict, start: Sequence[float],
                       yaw: float, result: Any) -> Optional[Status]:
@@ -135,12 +141,10 @@ class MotionChecks:
         The controller turns the robot from its heading onto the plan's before it drives
         off (``turn_to``).
         """
-        speed = np.hypot(*np.asarray(result.vel).T)
-        moving = np.flatnonzero(speed >= MOVING)
-        if moving.size == 0:
+        target = departure_yaw(result)
+        if target is None:
             return None
-        return self.turn_to(terrain, snap, start, yaw,
-                            float(np.asarray(result.yaw)[moving[0]]), 'onto the plan')
+        return self.turn_to(terrain, snap, start, yaw, target, 'onto the plan')
 
     def turn_to(self, terrain: FourierTerrain, snap: dict, start: Sequence[float], yaw: float,
                 target: float, onto: str) -> Optional[Status]:

@@ -136,6 +136,7 @@ class HiddenCells:
         self.open = np.zeros(mask.shape, dtype=bool) if open_ is None else open_
         self.never = np.zeros(mask.shape, dtype=bool) if never is None else never
         self._sets: dict[bool, CellSet] = {}
+        self._never: Optional[CellSet] = None
 
     def index(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Return the grid indices of (M, 2+) points and whether each lies in the grid."""
@@ -154,12 +155,9 @@ class HiddenCells:
 
     def never_at(self, xy: np.ndarray) -> np.ndarray:
         """Tell, for each of the (M, 2+) odom points, whether it lies on a ``never`` cell."""
-        xy = np.asarray(xy, dtype=float).reshape(len(xy), -1)
-        out = np.zeros(len(xy), dtype=bool)
-        if len(xy) and self.never.any():
-            ij, inside = self.index(xy)
-            out[inside] = self.never[ij[inside, 0], ij[inside, 1]]
-        return out
+        if self._never is None:
+            self._never = CellSet(self.never, self.origin, self.cell)
+        return self._never.near(xy)
 
     def steps(self, points: np.ndarray, viewpoint: np.ndarray, radius: float) -> np.ndarray:
         """Return, per grid cell, how far the ground beyond a hidden cell lies below it (m).

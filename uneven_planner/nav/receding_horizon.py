@@ -63,7 +63,7 @@ from uneven_planner.nav.gates import Status
 from uneven_planner.nav.give_up import give_up_status
 from uneven_planner.nav.goal_heading import heading_error, refusal_note
 from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
-from uneven_planner.nav.motion_checks import MOVING, TURN_STEP
+from uneven_planner.nav.motion_checks import departure_yaw, MOVING, TURN_STEP
 from uneven_planner.nav.occlusion import HiddenDrops
 from uneven_planner.nav.plan_start import plan_start
 from uneven_planner.nav.pose_history import footprint_points, OdomLike
@@ -72,6 +72,11 @@ from uneven_planner.nav.reference import Reference
 from uneven_planner.nav.route import route_field, RouteConfig, RouteField
 from uneven_planner.nav.start_lane import StartLane
 from uneven_planner.nav.terrain_patch import blocked_test, fit_patch, measure_fit
+
+
+def _from_rest(start: tuple) -> bool:
+    """Tell whether a plan from ``start`` (``plan_start``'s) leaves from rest, turning first."""
+    return start[4] is None and bool(np.hypot(*start[2]) < MOVING)
 
 
 class RecedingHorizonPlanner(CycleOutcomes):
@@ -211,7 +216,7 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                                            'along the new plan',
                                                            times <= cfg.observed_horizon_s)
         base.update(min_tipover_deg=margin, max_residual_m=residual)
-        if status is None and start_yaw is None and np.hypot(*start_vel) < MOVING:
+        if status is None and _from_rest(start):
             status = self._checks.turn_in_place(terrain, snap, start_pos, snap['odom'].yaw,
                                                 result)
         return status, result
@@ -226,11 +231,10 @@ class RecedingHorizonPlanner(CycleOutcomes):
             return False
         if result is None:
             return True
-        yaw = np.asarray(result.yaw)
-        moving = np.flatnonzero(np.hypot(*np.asarray(result.vel).T) >= MOVING)
-        turns = (start[4] is None and np.hypot(*start[2]) < MOVING and moving.size > 0
-                 and abs(heading_error(float(yaw[moving[0]]), snap['odom'].yaw)) >= TURN_STEP)
-        wheels = self._checks.wheel_points(np.asarray(result.pos)[:, :2], yaw)
+        target = departure_yaw(result) if _from_rest(start) else None
+        turns = target is not None and abs(heading_error(target, snap['odom'].yaw)) >= TURN_STEP
+        wheels = self._checks.wheel_points(np.asarray(result.pos)[:, :2],
+                                           np.asarray(result.yaw))
         return turns or not lane.contains(wheels).all()
 
     def _creep_goal(self, snap: dict, local: LocalGoal, start: tuple, terrain: FourierTerrain,
@@ -297,9 +301,6 @@ class RecedingHorizonPlanner(CycleOutcomes):
                 slack = float(np.hypot(*(follower.reference.state_at(now)[0] - robot)))
             return None, {
                 'points': points, 'route_points': route_points, 'drops_seen': drops_seen,
-                'unseen': (lane.keep_out(hidden, robot)
-                           if lane is not None and cfg.route and not lane.short_of_exit(robot)
-                           else None),
                 'odom': odom, 'robot': robot, 'goal': self._goal.point.copy(),
                 'reference': reference, 'warm': follower.warm, 'slack': slack,
                 'token': (follower.epoch, self._goal.goal_id), 'coverage': coverage,
@@ -315,9 +316,12 @@ class RecedingHorizonPlanner(CycleOutcomes):
         """
         if snap['route_points'] is None:
             return None
-        return route_field(snap['route_points'], snap['robot'], snap['goal'],
+        lane, robot = snap['lane'], snap['robot']
+        unseen = (lane.keep_out(snap['hidden'], robot)
+                  if lane is not None and not lane.short_of_exit(robot) else None)
+        return route_field(snap['route_points'], robot, snap['goal'],
                            RouteConfig(half_size=self.config.route_half_size),
-                           hazards=snap['drops_seen'], unseen=snap['unseen'])
+                           hazards=snap['drops_seen'], unseen=unseen)
 
     def _ground(self, snap: dict) -> tuple[FourierTerrain, float, Optional[HiddenDrops]]:
         """Fit the patch, measure its misfit and find the hidden drops (``nav.terrain_patch``).
