@@ -78,9 +78,9 @@
     view_max_range: 4.5             # m, ground farther than this is not counted as in view
     view_sweep: 1.0                 # m, range change in view after which an empty cell is
                                     # hidden (the rings have crossed it)
-    start_lane_half_width: 0.45     # m, never-seen ground round the start carries the body
-                                    # only this close to the line ahead of the start (0: off);
-                                    # put the robot down facing a clear, drivable way
+    start_lane_half_width: 0.0      # m, never-seen ground round the start carries the body
+                                    # only this close to the line ahead of the start (0: off;
+                                    # 0.45 where the start faces a clear, drivable way)
     hidden_drop_m: 0.2              # m, hidden cells are a drop where observed ground within
     hidden_drop_radius: 1.5         # this many m lies hidden_drop_m below the terrain model,
                                     # or the ground beyond them that far below the ground before

@@ -92,10 +92,10 @@ def test_jobs_run_every_variant_and_planner_once_more_without_noise():
 
 
 def test_courses_picks_a_subset_in_order():
-    jobs = cl.campaign_jobs(24, ('planner', 'no_lane'), 'on', kinds='steep', only=(22, 4))
-    assert [j.key for j in jobs] == ['04_boulders_1__planner', '04_boulders_1__no_lane',
-                                     '22_boulders_4__planner', '22_boulders_4__no_lane']
-    assert cl.VARIANTS['no_lane'][2] == {'start_lane_half_width': 0.0}
+    jobs = cl.campaign_jobs(24, ('planner', 'lane'), 'on', kinds='steep', only=(22, 4))
+    assert [j.key for j in jobs] == ['04_boulders_1__planner', '04_boulders_1__lane',
+                                     '22_boulders_4__planner', '22_boulders_4__lane']
+    assert cl.VARIANTS['lane'][2] == {'start_lane_half_width': 0.45}
     for bad in ((24,), (-1,), ()):
         with pytest.raises(UserError, match='--courses'):
             cl.campaign_jobs(24, ('planner',), 'on', only=bad)

@@ -18,7 +18,7 @@ from uneven_planner.nav.start_lane import StartLane
 from uneven_planner.sim.terrains import make_terrain
 
 BLIND, RANGE = 2.7, 7.0  # m: the stand-in LiDAR's blind disc and range (view_min_range 2.6)
-LANE = 0.45  # m, start_lane_half_width (the default)
+LANE = 0.45  # m, start_lane_half_width (off by default)
 
 
 @pytest.fixture(scope='module')
@@ -132,8 +132,9 @@ def test_a_goal_off_the_heading_is_reached_by_creeping_out_of_the_blind_disc_fir
 
 
 def test_without_the_lane_the_first_plan_turns_off_at_once(level):
-    # start_lane_half_width 0: the benefit of the doubt, the plan heads for the goal.
-    assert RecedingHorizonConfig().start_lane_half_width == LANE
+    # start_lane_half_width 0 (the default): the benefit of the doubt, the plan heads for
+    # the goal.
+    assert RecedingHorizonConfig().start_lane_half_width == 0.0
     for half_width, creeps in ((0.0, False), (LANE, True)):
         rh = make_rh(KinematicPlanner(), start_lane_half_width=half_width)
         rh.on_odom(Robot(level, 0.0, 0.0).state(), 1.0)

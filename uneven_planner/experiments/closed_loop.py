@@ -69,7 +69,7 @@ VARIANTS = {
     'no_cs': ('planner', False, {}),
     'no_cb': ('planner', True, {'w_clearance': 0.0}),
     'no_route': ('planner', True, {'route': False}),
-    'no_lane': ('planner', True, {'start_lane_half_width': 0.0}),
+    'lane': ('planner', True, {'start_lane_half_width': 0.45}),
     'paper': ('planner', True, {'terrain_model': 'fourier', 'num_frequencies': 100,
                                 'pose_model': 'paper'}),
     'baseline': ('baseline', True, {}),

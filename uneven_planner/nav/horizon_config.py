@@ -66,9 +66,8 @@ class RecedingHorizonConfig:
         start_lane_half_width: ground never in view round the start (the LiDAR's blind disc
             where the view began, ``nav.start_lane``) may carry the body only this close to
             the line ahead of the start pose; plans that need more first creep straight out
-            of the disc along it (0: never-seen ground is given the benefit of the doubt; on
-            the steep campaign that struck three boulders at starts, 0.45 none, and reached
-            a third fewer courses).
+            of the disc along it (0, the default: never-seen ground is given the benefit of
+            the doubt; 0.45 on the steep campaign: no strike, a third fewer courses reached).
         min_body_clearance_m: the chassis' underside at every predicted pose of a plan (the
             checked part) stands at least this high above the terrain model (0: not
             checked).
@@ -139,7 +138,7 @@ class RecedingHorizonConfig:
     view_min_range: float = 2.6
     view_max_range: float = 4.5
     view_sweep: float = 1.0
-    start_lane_half_width: float = 0.45
+    start_lane_half_width: float = 0.0
     hidden_drop_m: float = 0.2
     hidden_drop_radius: float = 1.5
     hidden_drop_clearance: float = 0.4
