@@ -221,6 +221,25 @@ def test_at_rest_margins_are_those_of_a_plan_standing_there(planner, hazard, pla
         assert getattr(poses, key)[0] == pytest.approx(getattr(plan.poses, key)[0], abs=1e-6)
 
 
+def test_at_rest_judges_any_count_with_one_program(planner, hazard, plan):
+    # 19 (a turn's sweep), the local goal's 192 and 400 poses: chunks of one shape, the same
+    # answers as one pose at a time, in the arrays' shape.
+    pos, yaw = plan.pos[::5], plan.yaw[::5]
+    one = [planner.at_rest(hazard[1], p[0], p[1], w) for p, w in zip(pos, yaw)]
+    assert one[0][0].shape == ()
+    for count in (19, 192, 400):
+        rows = np.arange(count) % len(pos)
+        margin, residual, poses = planner.at_rest(hazard[1], pos[rows, 0], pos[rows, 1],
+                                                  yaw[rows])
+        assert margin.shape == residual.shape == poses.z.shape == (count,)
+        assert poses.contacts.shape == (count, 4, 3)
+        np.testing.assert_allclose(margin, [one[r][0] for r in rows], atol=1e-9)
+        np.testing.assert_allclose(poses.z, [one[r][2].z for r in rows], atol=1e-12)
+    grid = np.full((2, 3), 0.5)
+    assert planner.at_rest(hazard[1], grid, 0.0, 0.0)[0].shape == (2, 3)
+    assert planner._at_rest.signatures() == 1
+
+
 def test_goal_aligned_region_reaches_six_metres_in_any_direction():
     for angle in np.radians([0.0, 45.0, 100.0, -160.0]):
         goal = 6.0 * np.array([np.cos(angle), np.sin(angle)])

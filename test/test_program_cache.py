@@ -111,6 +111,38 @@ def test_without_a_directory_it_is_plain_jit(monkeypatch, tmp_path):
     assert not list(tmp_path.iterdir())
 
 
+def test_a_signature_prepared_ahead_is_traced_once_and_its_call_waits_for_it(programs):
+    program = Program(_double, 'double')
+    x, y = np.arange(3.0), np.ones(3)
+    program.ahead(np.zeros(3), np.zeros(3))  # same signature, other values
+    program.ahead(np.zeros(3), np.zeros(3))  # already under way: left alone
+    out = program(x, y)
+    np.testing.assert_array_equal(out['sum'], 2.0 * x + y)
+    assert program_cache.counts == {'loaded': 0, 'traced': 1} and program.signatures() == 1
+    assert not program._ahead
+    program.ahead(x, y)  # already called: nothing to prepare
+    assert not program._ahead and program_cache.counts['traced'] == 1
+
+
+def test_without_a_directory_ahead_fills_jits_cache(monkeypatch):
+    monkeypatch.setattr(program_cache, '_directory', None)
+    program = Program(_double, 'double')
+    program.ahead(np.zeros(3), np.zeros(3))
+    out = program(np.ones(3), np.ones(3))
+    np.testing.assert_array_equal(out['sum'], 3.0 * np.ones(3))
+    assert program.signatures() == 1
+
+
+def test_a_failed_ahead_is_the_calls_error(programs):
+    def broken(x):
+        raise ValueError('no such model')
+
+    program = Program(broken, 'broken')
+    program.ahead(np.ones(3))
+    with pytest.raises(ValueError, match='no such model'):
+        program(np.ones(3))
+
+
 def test_a_new_program_loads_its_configurations_entries_in_the_background(programs):
     Program(_double, 'double', statics=(1,))(np.ones(3), np.ones(3))
     Program(_double, 'double', statics=(1,))(np.ones(4), np.ones(4))

@@ -95,6 +95,9 @@ class KinematicPlanner:
     def prepare(self, terrain):
         return terrain
 
+    def compile_ahead(self):
+        pass  # nothing compiles
+
     def at_rest(self, terrain, x, y, yaw):
         x, y, yaw = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, yaw)))
         if self.rest is not None:

@@ -53,6 +53,9 @@ from uneven_planner.core.trajectory import make_basis
 from uneven_planner.core.vehicle import Vehicle
 
 METHODS = ('gd', 'cem')
+# Poses per at-rest call (``Planner.at_rest``): the local goal's 2 x 32 x 3 (nav.local_goal)
+# in one; a turn in place's 19 headings padded to it rather than a second program.
+AT_REST_BATCH = 192
 Frame = tuple[float, float, float]
 WORLD: Frame = (0.0, 0.0, 0.0)
 # Tolerances of PlanResult.ok: boundary positions (m) and the box (m).
@@ -302,15 +305,37 @@ class Planner:
 
         Whether a goal is safe to stop at, judged as the planner judges its plans (its pose
         model, the force-angle measure with nu = m g), not by a slope; the poses (z, roll,
-        pitch) for the chassis' clearance. The arrays broadcast, and a fixed shape compiles
-        once.
+        pitch) for the chassis' clearance. The arrays broadcast; they are judged in chunks of
+        ``AT_REST_BATCH`` poses (the last one padded), so one program serves every count.
         """
         grid = self.prepare(terrain)
-        x, y, yaw = (jnp.asarray(np.asarray(v, dtype=float)) for v in
-                     np.broadcast_arrays(x, y, yaw))
-        theta, poses = self._at_rest(grid, x, y, yaw)
-        poses = jax.tree.map(np.asarray, poses)
-        return np.degrees(np.asarray(theta)), poses.residual, poses
+        x, y, yaw = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x, y, yaw)))
+        shape, count = x.shape, x.size
+        padded = -(-max(count, 1) // AT_REST_BATCH) * AT_REST_BATCH
+        planar = np.zeros((3, padded))
+        planar[:, :count] = x.ravel(), y.ravel(), yaw.ravel()
+        planar[:, count:] = planar[:, :1]  # a real pose: no NaN from the padding
+        parts = [self._at_rest(grid, *planar[:, i:i + AT_REST_BATCH])
+                 for i in range(0, padded, AT_REST_BATCH)]
+        theta, poses = jax.tree.map(
+            lambda *a: np.concatenate([np.asarray(v) for v in a])[:count].reshape(
+                shape + np.shape(a[0])[1:]), *parts)
+        return np.degrees(theta), poses.residual, poses
+
+    def compile_ahead(self, terrain: Optional[FourierTerrain] = None,
+                      at_rest: bool = True) -> None:
+        """Start compiling the planner's programs on background threads (``Program.ahead``).
+
+        The GD ranking and step, and with ``at_rest`` the at-rest judge, for the shapes of
+        ``terrain`` (None: the terrain model's ``empty_terrain``): on a cold start one
+        program's tracing, which holds the GIL, runs beside another's compile, and beside the
+        caller's work (the node's first terrain fit). The first call of each waits for it.
+        """
+        grid = self.prepare(terrain or empty_terrain(None, self.config.terrain_model))
+        if isinstance(self._optimizer, GradientPlanner):  # the longest first
+            self._optimizer.compile_ahead(grid)
+        if at_rest:
+            self._at_rest.ahead(grid, *np.zeros((3, AT_REST_BATCH)))
 
     def evaluate(self, terrain: pose_model.Terrain, result: 'PlanResult') -> costs.Evaluation:
         """The plan ``result`` (its coefficients, frame and timing) on another terrain.
@@ -355,6 +380,7 @@ class Planner:
         """
         started = time.perf_counter()
         flat = empty_terrain(num_frequencies, self.config.terrain_model)
+        self.compile_ahead(flat, at_rest=False)
         problem = PlanningProblem((-1.0, 0.0), (0.0, 0.0), (0.0, 0.0), (1.0, 0.0),
                                   (-3.0, -3.0), (3.0, 3.0))
         self.plan(flat, problem)

@@ -19,10 +19,11 @@ xi_(t+1). Choices, measured on the generated terrains (``sim.terrains``):
   pit (a small lateral shift adds roll before it removes pitch), so candidates (that path
   bent sideways by ``detours`` metres, and the warm start) are ranked by a gradient-free
   evaluation each (the program of one xi that also evaluates the result, so one shape
-  compiles), and the best ``starts`` of them descend side by side (the step is vmapped over
-  them). The default is one: on 36 start/goal pairs (hills, ditch, hazard,
-  ridge; seeds 0-2) one start gave the same worst-case margin as two in 32, a 3.3 deg better
-  one in 1 and 0.1-0.6 deg worse ones in 3, in 60% of the time.
+  compiles), and the best ``starts`` of them descend side by side (one step program, called
+  for each: vmapped over the starts, the step took 1.5x as long to trace and ~1.3x as long to
+  run with the default one start, 2026-12-21). The default is one: on 36 start/goal pairs
+  (hills, ditch, hazard, ridge; seeds 0-2) one start gave the same worst-case margin as two
+  in 32, a 3.3 deg better one in 1 and 0.1-0.6 deg worse ones in 3, in 60% of the time.
 - Stopping: for every start, the relative cost change below ``rtol`` and the largest
   coefficient step below ``xtol`` metres for ``patience`` consecutive iterations, or
   ``iterations``. The best feasible iterate of all starts (all iterates are feasible after
@@ -155,6 +156,12 @@ def packed(problem: PlanningProblem, time_scale: float = 1.0) -> np.ndarray:
                      np.divide(problem.start_acc, time_scale ** 2), problem.goal_pos])
 
 
+def _cold_warm(basis: TrajectoryBasis) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """Pose warm starts (z, roll, pitch) of zeros, as a ranked candidate's (1, K) ones."""
+    zeros = jnp.zeros((1, basis.num_steps))
+    return zeros, zeros, zeros
+
+
 def null_space_projector(basis: TrajectoryBasis) -> np.ndarray:
     """(22, 22) orthogonal projector onto the null space of the boundary rows A_eq."""
     a_eq = np.asarray(PlanningProblem((0, 0), (0, 0), (0, 0), (0, 0), (-1, -1), (1, 1))
@@ -202,12 +209,11 @@ class GradientPlanner:
         self._optimizer = optax.adam(schedule, b1=settings.momentum)
         self._null = jnp.asarray(null_space_projector(basis))
         statics = (basis, vehicle, cost, settings)
-        self._step = Program(jax.vmap(self._step_impl, in_axes=(0, 0, None, 0, None, None, None)),
-                             'gd_step', statics)
-        self._init = jax.jit(jax.vmap(self._optimizer.init))
+        self._step = Program(self._step_impl, 'gd_step', statics)
+        self._init = jax.jit(self._optimizer.init)
         self._rank = Program(self._rank_impl, 'gd_rank', statics)
-        # The chosen candidates' poses in one compiled call (eager JAX ops cost ms a call).
-        self._stack = jax.jit(lambda warms: tuple(jnp.concatenate(w) for w in zip(*warms)))
+        # A ranked candidate's (1, K) poses as a warm start (eager JAX ops cost ms a call).
+        self._unbatch = jax.jit(lambda warm: tuple(a[0] for a in warm))
 
     def _step_impl(self, xi, opt_state, terrain, warm, frame, time_scale, start_yaw):
         """Value and gradient at xi (poses warm-started), then the optimiser's xi_bar."""
@@ -224,6 +230,20 @@ class GradientPlanner:
                                           self.cost, frame, time_scale, start_yaw)
         total = jnp.where(jnp.isnan(evaluation.total), jnp.inf, evaluation.total)
         return total, evaluation
+
+    def compile_ahead(self, terrain: Terrain) -> None:
+        """Start tracing and compiling the ranking and the step for ``terrain``'s shapes.
+
+        On background threads (``Program.ahead``), with the argument types ``solve`` passes
+        (a ``PlanningProblem`` holds Python floats): one program's tracing runs beside the
+        other's compile, and the first solve waits for them.
+        """
+        xi = np.zeros((1, self.basis.num_coeffs))
+        frame = np.zeros(3)
+        warm = self._unbatch(_cold_warm(self.basis))
+        self._step.ahead(xi[0], self._init(xi[0]), terrain, warm, frame, 1.0,
+                         math.nan)  # the longer first
+        self._rank.ahead(xi, terrain, frame, 1.0, math.nan)
 
     def evaluate(self, xis: np.ndarray, terrain: Terrain, frame: np.ndarray, time_scale: float,
                  start_yaw: float) -> costs.Evaluation:
@@ -271,8 +291,8 @@ class GradientPlanner:
             totals[-1] = np.inf  # the straight path's stand-in for the warm start
         chosen = np.argsort(totals, kind='stable')[:s.starts]
         xi = starts[chosen]
-        pose_warm = self._stack([costs.warm_start(ranked[i][1]) for i in chosen])
-        opt_state = self._init(xi)
+        pose_warm = [self._unbatch(costs.warm_start(ranked[i][1])) for i in chosen]
+        opt_state = [self._init(x) for x in xi]
         best_xi, best = xi.copy(), np.full(len(chosen), np.inf)
         previous = np.full(len(chosen), np.inf)
         calm = np.zeros(len(chosen), dtype=int)
@@ -280,13 +300,14 @@ class GradientPlanner:
         converged = False
         limit = s.iterations if warm is None else min(s.iterations, s.replan_iterations)
         for _ in range(limit):
-            xi_bar, opt_state, value, pose_warm = self._step(
-                xi, opt_state, terrain, pose_warm, frame, scale, yaw)
-            value = np.asarray(value)
+            steps = [self._step(x, state, terrain, w, frame, scale, yaw)
+                     for x, state, w in zip(xi, opt_state, pose_warm)]
+            xi_bar, opt_state, value, pose_warm = (list(a) for a in zip(*steps))
+            value = np.array([float(v) for v in value])
             history.append(float(np.min(value)))
             better = value < best
             best[better], best_xi[better] = value[better], xi[better]
-            xi_bar = np.asarray(xi_bar)
+            xi_bar = np.stack([np.asarray(x) for x in xi_bar])
             broken = ~(np.isfinite(value) & np.all(np.isfinite(xi_bar), axis=1))
             if np.all(broken):
                 break

@@ -9,8 +9,11 @@ written for the next start. XLA then compiles the loaded module, from the persis
 when it holds it. A Program starts loading and compiling its configuration's entries as
 soon as it exists and a directory is set (at ``configure_caches`` for the module-level ones),
 two at a time on background threads, so that the programs of a planner load side by side
-while the process goes on (imports, the node, the first calls). Inside another function's
-trace a Program is its function: it may be called from jitted code and from Python alike.
+while the process goes on (imports, the node, the first calls). ``ahead(*args)`` does the
+same for a signature before its first call (traced, or loaded, and compiled on those threads;
+the call waits for it): on a cold start one program's tracing, which holds the GIL, then
+runs beside another's compile, which does not. Inside another function's trace a Program is
+its function: it may be called from jitted code and from Python alike.
 
 An entry's key holds the function's name, what it closes over (``statics``: configuration
 values and arrays), the input signature (tree structure, shapes, dtypes, weak types), every
@@ -128,6 +131,7 @@ class Program:
         self._statics = _digest(statics)
         self._calls: dict[Any, tuple[Callable[..., Any], Any]] = {}
         self._pending: dict[Path, Future] = {}  # entries loading in the background
+        self._ahead: dict[Any, Future] = {}  # signatures prepared ahead (``ahead``)
         self._prefetched: set[Path] = set()
         _programs.add(self)
         self.prefetch()
@@ -136,12 +140,10 @@ class Program:
         """Start loading this configuration's kept entries in the background (a directory set)."""
         if _directory is None:
             return
-        global _loader
-        _loader = _loader or ThreadPoolExecutor(LOAD_THREADS, 'program_cache')
         for path in sorted(_directory.glob(f'{self._prefix()}-*{SUFFIX}')):
             if path not in self._prefetched:
                 self._prefetched.add(path)
-                self._pending[path] = _loader.submit(_load, path)
+                self._pending[path] = _pool().submit(_load, path)
 
     def __call__(self, *args: Any) -> Any:
         """Run the program for these arguments (tracing or loading it on a new signature).
@@ -152,16 +154,48 @@ class Program:
         leaves, treedef = jax.tree.flatten(args)
         if any(isinstance(leaf, jax.core.Tracer) for leaf in leaves):
             return self._fn(*args)  # jit's compiler options are for top-level programs only
+        if self._ahead:
+            signature = _signature(treedef, leaves)
+            ahead = self._ahead.get(signature)
+            if ahead is not None:
+                ahead.result()  # its error, if it failed, is this call's
+                self._ahead.pop(signature, None)
         if _directory is None:
             return self._jitted(*args)
-        signature = (treedef, tuple(map(_aval_key, leaves)))
+        return self._run(treedef, leaves)
+
+    def ahead(self, *args: Any) -> None:
+        """Prepare the program for these arguments' signature on a background thread.
+
+        Traced (or loaded) and compiled as a first call would, while the caller goes on; the
+        first call of that signature waits for it. Without a directory the jitted function
+        runs once on ``args`` (its result dropped), which is what fills jit's cache. A
+        signature already prepared or called is left alone.
+        """
+        leaves, treedef = jax.tree.flatten(args)
+        signature = _signature(treedef, leaves)
+        if signature in self._ahead or signature in self._calls:
+            return
+        if _directory is None:
+            self._ahead[signature] = _pool().submit(
+                lambda: jax.block_until_ready(self._jitted(*args)))
+        else:
+            self._ahead[signature] = _pool().submit(self._entry, treedef, leaves)
+
+    def _run(self, treedef: Any, leaves: list) -> Any:
+        """Run the kept program of this signature."""
+        call, out_tree = self._entry(treedef, leaves)
+        return jax.tree.unflatten(out_tree, call(*leaves))
+
+    def _entry(self, treedef: Any, leaves: list) -> tuple[Callable[..., Any], Any]:
+        """(compiled call, output tree) of this signature, loaded or exported if new."""
+        signature = _signature(treedef, leaves)
         entry = self._calls.get(signature)
         if entry is None:
             avals = tuple(jax.ShapeDtypeStruct(t.shape, t.dtype, weak_type=t.weak_type)
                           for t in map(jax.typeof, leaves))
             entry = self._calls[signature] = self._load_or_export(treedef, avals)
-        call, out_tree = entry
-        return jax.tree.unflatten(out_tree, call(*leaves))
+        return entry
 
     def signatures(self) -> int:
         """How many input signatures this Program has been traced or loaded for."""
@@ -201,6 +235,18 @@ class Program:
         _write(path, {'exported': exported.serialize(), 'out_tree': out_tree[0]},
                self._name, path.name.split('-')[1])
         return _compiled(exported), out_tree[0]
+
+
+def _pool() -> ThreadPoolExecutor:
+    """The background threads that load and prepare programs, made on first use."""
+    global _loader
+    _loader = _loader or ThreadPoolExecutor(LOAD_THREADS, 'program_cache')
+    return _loader
+
+
+def _signature(treedef: Any, leaves: list) -> tuple:
+    """A call's input signature: the tree and each leaf's (shape, dtype, weak type)."""
+    return treedef, tuple(map(_aval_key, leaves))
 
 
 def _compiled(exported: export.Exported) -> Callable[..., Any]:

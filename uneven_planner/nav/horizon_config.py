@@ -216,3 +216,6 @@ class PlannerLike(Protocol):
 
     def prepare(self, terrain: FourierTerrain) -> Any:
         """Return the terrain as the planner tabulated it for its pose solver."""
+
+    def compile_ahead(self) -> None:
+        """Start compiling what the first cycle judges and plans with, in the background."""

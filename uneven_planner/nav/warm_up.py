@@ -29,6 +29,7 @@ def warm_up(planner: PlannerLike, vehicle: Vehicle = Vehicle(),
     Returns the last cycle's report (its ``terrain`` is a fitted patch); raises RuntimeError
     if a cycle does not plan, since then neither would the robot.
     """
+    planner.compile_ahead()  # the planner's programs compile beside the first terrain fit
     # A stopped clock: the compiling replans' latencies would otherwise set the lead.
     rh = RecedingHorizonPlanner(planner, vehicle, config, tracking, clock=lambda: 0.0)
     axis = np.arange(-config.map_keep_radius, config.map_keep_radius + 1e-9,
