@@ -99,7 +99,8 @@ def test_a_goal_off_the_heading_is_reached_by_creeping_out_of_the_blind_disc_fir
                                                                                    goal):
     # From rest, facing +x, with nothing seen within BLIND: every pose the robot drives keeps
     # its body either in the lane ahead of the start or on ground some view has reached.
-    rh = make_rh(KinematicPlanner(), start_lane_half_width=LANE)
+    planner = KinematicPlanner()
+    rh = make_rh(planner, start_lane_half_width=LANE)
     robot = Robot(level, 0.0, 0.0, yaw=0.0)
     lane = StartLane.ahead_of(np.zeros(3), rh.config.start_lane_half_width, VEHICLE,
                               rh.config.view_min_range, rh.config.view_cell)
@@ -129,6 +130,23 @@ def test_a_goal_off_the_heading_is_reached_by_creeping_out_of_the_blind_disc_fir
         now += dt
     assert status.reason == 'reached', (now, status)
     assert 'straight out of the blind disc round the start' in first
+    # Each creep (the plans in a band narrower than the region) went to a point on the lane's
+    # centre line, within a band that holds the body inside the lane.
+    body_half_width = max(VEHICLE.half_width, VEHICLE.chassis_half_width)
+    creeps = [(problem, frame) for problem, frame in zip(planner.problems, planner.frames)
+              if problem.upper_xy[1] < rh.config.region_half_width]
+    assert creeps
+    for problem, frame in creeps:
+        assert problem.upper_xy[1] <= LANE - body_half_width
+        goal_xy = to_world(problem.goal_pos, frame)
+        assert lane.centred(goal_xy) == pytest.approx(goal_xy, abs=1e-9)
+
+
+def to_world(point, frame):
+    """A point of a goal-aligned planning frame (x, y, yaw) in odom."""
+    c, s = math.cos(frame[2]), math.sin(frame[2])
+    return np.array([frame[0] + c * point[0] - s * point[1],
+                     frame[1] + s * point[0] + c * point[1]])
 
 
 def test_without_the_lane_the_first_plan_turns_off_at_once(level):
@@ -145,6 +163,30 @@ def test_without_the_lane_the_first_plan_turns_off_at_once(level):
         assert ('blind disc' in report.status.message) == creeps
         end = np.asarray(report.result.pos)[-1]
         assert (abs(end[1]) < 0.2) == creeps, end
+
+
+def test_a_creep_whose_exit_cannot_stand_goes_to_the_centre_line(level):
+    # The exit itself judged unsafe at rest: the safe point nearest it is a coverage cell's
+    # centre off the lane's centre line; the creep goes to the centre line beside it.
+    planner = KinematicPlanner()
+    rh = make_rh(planner, start_lane_half_width=LANE)
+    lane = StartLane.ahead_of(np.zeros(3), LANE, VEHICLE, rh.config.view_min_range,
+                              rh.config.view_cell)
+    exit_xy = lane.exit_point()
+
+    def rest(x, y, yaw):
+        near = np.hypot(x - exit_xy[0], y - exit_xy[1]) < 0.02
+        return np.where(near, 0.0, 40.0), np.zeros(np.shape(x))
+
+    planner.rest = rest
+    rh.on_odom(Robot(level, 0.0, 0.0).state(), 1.0)
+    rh.on_cloud(lidar(level, 0.0, 0.0), 1.0)
+    rh.set_goal((0.0, 5.0), 1.0)
+    report = rh.cycle(1.0)
+    assert report.planned and 'blind disc' in report.status.message, report.status
+    goal_xy = to_world(planner.problems[-1].goal_pos, planner.frames[-1])
+    assert lane.centred(goal_xy) == pytest.approx(goal_xy, abs=1e-9)
+    assert np.hypot(*(goal_xy - exit_xy)) > 0.02
 
 
 def test_a_goal_straight_ahead_plans_as_before(level):

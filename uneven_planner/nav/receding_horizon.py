@@ -62,7 +62,7 @@ from uneven_planner.nav.cycle_report import CycleReport
 from uneven_planner.nav.gates import Status
 from uneven_planner.nav.give_up import give_up_status
 from uneven_planner.nav.goal_heading import heading_error, refusal_note
-from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal
+from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal, STOP_ROOM_M
 from uneven_planner.nav.motion_checks import departure_yaw, MOVING, TURN_STEP
 from uneven_planner.nav.occlusion import HiddenDrops
 from uneven_planner.nav.plan_start import plan_start
@@ -193,11 +193,15 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                        self.planner.basis.duration, cfg.min_horizon_s)
         else:
             horizon = None
+        half_width = cfg.region_half_width
+        if local.creep:  # planned within the lane, not planned freely and refused off it
+            body = max(self.vehicle.half_width, self.vehicle.chassis_half_width)
+            half_width = snap['lane'].creep_band(start_pos, body + snap['slack'])
         try:
             problem, frame = goal_aligned_problem(
                 tuple(snap['robot']), start_pos, start_vel, start_acc, tuple(local.point),
                 radius=cfg.patch_radius, margin=cfg.patch_margin,
-                half_width=cfg.region_half_width, duration=horizon, start_yaw=start_yaw)
+                half_width=half_width, duration=horizon, start_yaw=start_yaw)
             solve_start = self._clock()
             # A creep starts cold: warm from a plan that turned off, it would turn off too.
             warm = None if local.creep else snap['warm']
@@ -259,7 +263,19 @@ class RecedingHorizonPlanner(CycleOutcomes):
                                   cfg.min_progress, cfg.min_tipover_deg, cfg.max_residual_m,
                                   cfg.max_misfit_m, self._footprint,
                                   blocked_test(hidden, drops, self._checks.wheel_points))
-        return None if creep.point is None else LocalGoal(creep.point, False, creep=True)
+        if creep.point is None:
+            return None
+        # On the lane's centre line, where a straight plan keeps the body in the lane (the
+        # safe point nearest the exit is a coverage cell's centre, up to a quarter cell off
+        # it: a creep there left the 0.45 m lane and was refused, 2026-12-21), judged there.
+        point = lane.centred(creep.point)
+        past = point + STOP_ROOM_M * np.array([math.cos(lane.heading), math.sin(lane.heading)])
+        margin, residual = self.planner.at_rest(terrain, np.array([point[0], past[0]]),
+                                                np.array([point[1], past[1]]),
+                                                np.full(2, lane.heading))[:2]
+        if np.min(margin) < cfg.min_tipover_deg or np.max(residual) > cfg.max_residual_m:
+            return None
+        return LocalGoal(point, False, creep=True)
 
     def _snapshot(self, now: float) -> tuple[Optional[Status], dict]:
         """Gate the inputs, update the map and take what the cycle needs (lock taken)."""

@@ -10,7 +10,8 @@ robot can be trusted to have a way over: the person who put it down faced it alo
 (``docs/safety.md``). So ground never in view (``nav.occlusion.HiddenCells.never``) may carry
 the body only within ``half_width`` of the line ahead of the start pose, from just behind
 the chassis on; a plan that needs more first creeps straight along the lane to
-:meth:`StartLane.exit_point`, where the ground round it has been in view.
+:meth:`StartLane.exit_point`, where the ground round it has been in view, planned within a
+band (:meth:`StartLane.creep_band`) that keeps the body in the lane.
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from uneven_planner.core.vehicle import Vehicle
 from uneven_planner.nav.occlusion import HiddenCells
 
 REAR_ROOM_M = 0.1  # the lane begins this far behind the chassis at the start
+CREEP_ROOM_M = 0.05  # of the lane's width, left for the corners' swing as the heading wanders
+MIN_CREEP_BAND_M = 0.02  # the narrowest planning band of a creep (GD's box needs a width)
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,24 @@ class StartLane:
         along, _ = self._local(centres)
         ahead = self.contains(centres) & (along >= self._local(robot)[0][0] - hidden.cell)
         return centres[~ahead].reshape(-1, 2)
+
+    def creep_band(self, xy: np.ndarray, body_half_width: float) -> float:
+        """Return the half width of the planning band of a creep from (x, y) to the exit.
+
+        The plan's positions kept within it of the line to the exit keep a body
+        ``body_half_width`` wide (the tracking error included) inside the lane: a creep
+        planned freely bends wherever the cost asks (seen: on a hills course, the 0.45 m
+        lane's creep bent out of it and every plan was refused for 20 s, 2026-12-21).
+        """
+        _, across = self._local(np.asarray(xy, dtype=float).reshape(1, -1))
+        return max(self.half_width - body_half_width - abs(float(across[0])) - CREEP_ROOM_M,
+                   MIN_CREEP_BAND_M)
+
+    def centred(self, xy: np.ndarray) -> np.ndarray:
+        """Return the odom (x, y) on the lane's centre line as far along as ``xy``."""
+        along, _ = self._local(np.asarray(xy, dtype=float).reshape(1, -1))
+        return np.array([self.x + along[0] * np.cos(self.heading),
+                         self.y + along[0] * np.sin(self.heading)])
 
     def exit_point(self) -> np.ndarray:
         """Return the odom (x, y) on the lane's centre line at its exit."""
