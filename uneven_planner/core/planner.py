@@ -331,9 +331,7 @@ class Planner:
         program's tracing, which holds the GIL, runs beside another's compile, and beside the
         caller's work (the node's first terrain fit). The first call of each waits for it.
         """
-        if terrain is None:
-            terrain = empty_terrain(None, self.config.terrain_model)
-        grid = self.prepare(terrain)
+        grid = self.prepare(terrain or empty_terrain(None, self.config.terrain_model))
         if isinstance(self._optimizer, GradientPlanner):  # the longest first
             self._optimizer.compile_ahead(grid)
         if at_rest:
