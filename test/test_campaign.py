@@ -224,10 +224,11 @@ def test_a_report_already_there_is_reused_and_only_the_rest_is_run(tmp_path):
 
 def test_a_campaign_on_domains_another_run_holds_stops_before_any_run(tmp_path):
     ran = []
-    with claim_domain(71):  # another campaign's slot 1 (jobs 2 from 70)
-        with pytest.raises(UserError, match='ROS domain 71 is in use'):
+    # Above the domains tests draw from (free_domain): one drew 71 in 8be0c44's clean clone.
+    with claim_domain(221):  # another campaign's slot 1 (jobs 2 from 220)
+        with pytest.raises(UserError, match='ROS domain 221 is in use'):
             cl.run_campaign(str(tmp_path), courses=1, variants=('planner',), sensing='on',
-                            jobs=2, domain_base=70, stream=io.StringIO(),
+                            jobs=2, domain_base=220, stream=io.StringIO(),
                             runner=lambda *args: ran.append(args))
     assert ran == [] and not (tmp_path / 'runs').exists()
 

@@ -324,8 +324,10 @@ def test_malformed_input_is_dropped_and_the_node_lives_on(harness):
                   and int(h.diags[-1]['goals_dropped']) >= 2), h.diags[-1]
     h.cloud_frame = 'odom'
     count = len(h.cmds)
-    h.spin(1.0)
-    assert len(h.cmds) > count + 15 and h.proc.poll() is None
+    # 25 Hz nominal, but beside CI's other tests on 2 cores a second held 5 commands while
+    # the node re-planned (885f8dd's CI): what holds on every run is that it keeps commanding.
+    assert h.spin(10.0, until=lambda: len(h.cmds) > count + 15), (len(h.cmds) - count)
+    assert h.proc.poll() is None
     log = h.log.read_text()
     assert 'bad_size' in log and 'missing_field' in log and "unknown frame 'map'" in log
 
@@ -506,21 +508,33 @@ def test_the_emergency_stop_halts_at_once_and_releases(harness):
     h = harness
     estop = h.node.create_publisher(
         Bool, 'emergency_stop', QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL))
-    h.send_goal(h.far_goal())
-    assert h.spin(30.0, until=h.moving), h.diags[-1]
-    estop.publish(Bool(data=True))
-    engaged = time.monotonic()
-    assert h.spin(3.0, until=lambda: h.diags[-1]['status'] == 'emergency_stop'), h.diags[-1]
-    moving = [t for t, m in h.cmds if t > engaged and _moving_cmd(m)]
-    assert not moving or moving[-1] - engaged < 0.3, 'hard stop: zero within a control tick'
-    plans, replans = len(h.plans), h.diags[-1]['replans']
-    h.spin(3.0)
-    assert not any(_moving_cmd(m) for t, m in h.cmds if t > engaged + 0.3)
-    assert len(h.plans) == plans and h.diags[-1]['replans'] == replans, 'plans nothing'
-    assert h.diags[-1]['goal'] != 'none', 'the goal is kept'
-    estop.publish(Bool(data=False))
-    assert h.spin(20.0, until=h.moving), h.diags[-1]
-    h.node.destroy_publisher(estop)
+    try:
+        h.send_goal(h.far_goal())
+        assert h.spin(30.0, until=h.moving), h.diags[-1]
+        estop.publish(Bool(data=True))
+        engaged = time.monotonic()
+        assert h.spin(3.0, until=lambda: h.diags[-1]['status'] == 'emergency_stop'), \
+            h.diags[-1]
+        moving = [t for t, m in h.cmds if t > engaged and _moving_cmd(m)]
+        assert not moving or moving[-1] - engaged < 0.3, 'hard stop: zero within a control tick'
+        plans, replans = len(h.plans), int(h.diags[-1]['replans'])
+        h.spin(3.0)
+        assert not any(_moving_cmd(m) for t, m in h.cmds if t > engaged + 0.3)
+        # A cycle in flight when it engaged still ends and counts its latency (seen on a
+        # loaded machine, 8be0c44's clean clone), but installs and publishes nothing; none
+        # starts after it.
+        in_flight = int(h.diags[-1]['replans'])
+        assert len(h.plans) == plans and in_flight <= replans + 1, 'plans nothing'
+        h.spin(1.5)
+        assert len(h.plans) == plans and int(h.diags[-1]['replans']) == in_flight, \
+            'plans nothing'
+        assert h.diags[-1]['goal'] != 'none', 'the goal is kept'
+        estop.publish(Bool(data=False))
+        assert h.spin(20.0, until=h.moving), h.diags[-1]
+    finally:  # released whatever failed, or the module's later tests meet it engaged
+        estop.publish(Bool(data=False))
+        h.spin(0.3)
+        h.node.destroy_publisher(estop)
 
 
 @pytest.mark.slow
