@@ -331,7 +331,9 @@ class Planner:
         program's tracing, which holds the GIL, runs beside another's compile, and beside the
         caller's work (the node's first terrain fit). The first call of each waits for it.
         """
-        grid = self.prepare(terrain or empty_terrain(None, self.config.terrain_model))
+        if terrain is None:
+            terrain = empty_terrain(None, self.config.terrain_model)
+        grid = self.prepare(terrain)
         if isinstance(self._optimizer, GradientPlanner):  # the longest first
             self._optimizer.compile_ahead(grid)
         if at_rest:

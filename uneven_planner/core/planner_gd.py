@@ -156,12 +156,6 @@ def packed(problem: PlanningProblem, time_scale: float = 1.0) -> np.ndarray:
                      np.divide(problem.start_acc, time_scale ** 2), problem.goal_pos])
 
 
-def _cold_warm(basis: TrajectoryBasis) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """Pose warm starts (z, roll, pitch) of zeros, as a ranked candidate's (1, K) ones."""
-    zeros = jnp.zeros((1, basis.num_steps))
-    return zeros, zeros, zeros
-
-
 def null_space_projector(basis: TrajectoryBasis) -> np.ndarray:
     """(22, 22) orthogonal projector onto the null space of the boundary rows A_eq."""
     a_eq = np.asarray(PlanningProblem((0, 0), (0, 0), (0, 0), (0, 0), (-1, -1), (1, 1))
@@ -240,7 +234,8 @@ class GradientPlanner:
         """
         xi = np.zeros((1, self.basis.num_coeffs))
         frame = np.zeros(3)
-        warm = self._unbatch(_cold_warm(self.basis))
+        zeros = jnp.zeros(self.basis.num_steps)  # (z, roll, pitch) warm starts, typed as solve's
+        warm = (zeros, zeros, zeros)
         self._step.ahead(xi[0], self._init(xi[0]), terrain, warm, frame, 1.0,
                          math.nan)  # the longer first
         self._rank.ahead(xi, terrain, frame, 1.0, math.nan)

@@ -59,7 +59,7 @@ from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.nav.coverage import CoverageGrid
 from uneven_planner.nav.cycle_outcome import CycleOutcomes
 from uneven_planner.nav.cycle_report import CycleReport
-from uneven_planner.nav.gates import Status
+from uneven_planner.nav.gates import check_margins, Status
 from uneven_planner.nav.give_up import give_up_status
 from uneven_planner.nav.goal_heading import heading_error, refusal_note
 from uneven_planner.nav.local_goal import choose_local_goal, LocalGoal, STOP_ROOM_M
@@ -273,7 +273,8 @@ class RecedingHorizonPlanner(CycleOutcomes):
         margin, residual = self.planner.at_rest(terrain, np.array([point[0], past[0]]),
                                                 np.array([point[1], past[1]]),
                                                 np.full(2, lane.heading))[:2]
-        if np.min(margin) < cfg.min_tipover_deg or np.max(residual) > cfg.max_residual_m:
+        if check_margins(float(np.min(margin)), float(np.max(residual)), cfg.min_tipover_deg,
+                         cfg.max_residual_m) is not None:
             return None
         return LocalGoal(point, False, creep=True)
 
