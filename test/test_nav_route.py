@@ -109,6 +109,7 @@ def test_a_goal_across_a_trench_within_reach_is_not_planned_to_straight():
     routed = choose_local_goal(np.zeros(2), goal, coverage, 6.0, judge, 1.0, 0.3, 0.25, 10.0,
                                0.08, route=route_field(_map(height), (0.0, 0.0), goal))
     assert not routed.final and abs(routed.point[1]) > 3.0
+    assert routed.goal_unsafe is None  # safe to stand on, only not straight ahead
 
 
 def test_progress_is_judged_on_the_latest_route():

@@ -15,11 +15,14 @@ from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
-from test_receding_horizon import feed, KinematicPlanner, make_rh, Robot, started, State
+from test_receding_horizon import (feed, grid_cloud, KinematicPlanner, make_rh, Robot,
+                                   started, State)
 from uneven_planner.core.clearance import body_clearance
 from uneven_planner.core.stability import static_tip_angle
 from uneven_planner.core.vehicle import Vehicle
+from uneven_planner.nav.body_clearance import model_heights
 from uneven_planner.nav.braking import Brake, braking_margins
+from uneven_planner.nav.coverage import model_residual
 from uneven_planner.nav.occlusion import ViewHistory
 from uneven_planner.sim.terrains import make_terrain
 
@@ -434,3 +437,43 @@ def test_a_plan_over_a_rock_under_the_belly_is_refused(rock):
         if refused:
             assert 'chassis would clear the ground by' in report.status.message
             assert rh.command(1.0)[:2] == (0.0, 0.0)
+
+
+def _boulder_beside_the_way(offset):
+    """Level ground, a steep-sided boulder ``offset`` m left of the way from (0, 0) to (4, 0).
+
+    The boulder is an ellipsoid cap 0.3 m high and 1 m across.
+    """
+    grid = make_terrain('hills', seed=3, size=30.0, resolution=0.05)
+    gx, gy = np.meshgrid(grid.xs, grid.ys)
+    cap = np.clip(1.0 - ((gx - 2.0) ** 2 + (gy - offset) ** 2) / 0.5 ** 2, 0.0, None)
+    return replace(grid, heights=0.3 * np.sqrt(cap))
+
+
+@pytest.mark.parametrize('offset', [0.95, 1.05, 1.15])
+def test_the_misfit_is_measured_on_the_surface_the_plan_was_checked_on(offset):
+    # The fit's Fourier series alone misses the boulder's flanks by more than the 15 cm
+    # limit; the series with its residual spline, the surface every pose and clearance is
+    # predicted on, by a few cm: the way past it is planned. (No route: its costmap keeps
+    # the way a metre off the boulder, which is not tested here.)
+    grid = _boulder_beside_the_way(offset)
+    rh = make_rh(route=False)
+    robot = Robot(grid, 0.0, 0.0)
+    feed(rh, grid, robot, 10.0)
+    rh.set_goal((4.0, 0.0), 10.0)
+    report = rh.cycle(10.0)
+    assert report.planned and report.is_final, report.status
+    points = grid_cloud(grid, (0.0, 0.0), radius=rh.config.patch_radius - 0.5)
+    series = np.abs(model_residual(report.terrain, points))
+    surface = np.abs(points[:, 2] - model_heights(report.terrain, points[:, :2]))
+    assert series.max() > rh.config.max_misfit_m > 0.12 > surface.max(), \
+        (series.max(), surface.max())
+    # The paper's model is the series alone: there the planner's surface misses the flanks.
+    paper = KinematicPlanner()
+    paper.config = SimpleNamespace(terrain_model='fourier')
+    rh = make_rh(paper, route=False)
+    feed(rh, grid, robot, 10.0)
+    rh.set_goal((4.0, 0.0), 10.0)
+    report = rh.cycle(10.0)
+    assert not report.planned and 'misses the observed ground' in report.status.message, \
+        report.status

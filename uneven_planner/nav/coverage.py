@@ -6,10 +6,10 @@ even where the ground is well observed; coverage is therefore measured on coarse
 ``goal_check_radius`` around a local goal ``min_goal_coverage``.
 
 The same cells hold the terrain model's misfit (``add_misfit``): the largest distance between
-an observed point and the fitted surface (``model_residual`` is its signed form). The
-Fourier patch cannot follow a steep wall or a step, and there its margins and residuals are
-those of a gentle slope; where the misfit is large the model is not to be trusted, whatever
-it says.
+an observed point and the surface the planner plans on (``nav.terrain_patch.measure_fit``).
+Where a fit cannot follow a steep wall or a step, its margins and residuals are those of a
+gentler slope; where the misfit is large the model is not to be trusted, whatever it says.
+``model_residual`` is the height above the Fourier series alone, the hidden drops' evidence.
 """
 
 from __future__ import annotations

@@ -161,7 +161,7 @@ def choose_local_goal(start: np.ndarray, goal: np.ndarray, coverage: CoverageGri
         unsafe = (f'the goal is unsafe to stop at: standing there or {STOP_ROOM_M:g} m past it '
                   'meets a hidden drop (ground the LiDAR never hit beside ground well below '
                   'the terrain model)')
-    elif observed:
+    elif observed and not stands[0]:  # not only off the route's straight way
         best = int(np.argmax(np.where(clear[0], margin[0], -np.inf)))
         unsafe = (f'the goal is unsafe to stop at (standing there or {STOP_ROOM_M:g} m past '
                   f'it): tip-over margin {margin[0, best]:.1f} deg '

@@ -350,7 +350,8 @@ class RecedingHorizonPlanner(CycleOutcomes):
         """
         terrain, fit_time = self._fit(snap['robot'])
         snap['terrain'] = terrain
-        drops = measure_fit(terrain, snap, self.config, self._footprint)
+        drops = measure_fit(terrain, self.planner.prepare(terrain), snap, self.config,
+                            self._footprint)
         if drops is not None:
             with self._lock:
                 self.view.latch(drops)

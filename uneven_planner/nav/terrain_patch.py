@@ -3,9 +3,17 @@
 The patch is fitted around the robot with the planner's terrain model (``core.terrain_fit``)
 and re-used while no cloud came and the robot moved at most ``refit_distance``. The fit is
 measured on up to 4000 of the patch's map points (about six per coarse coverage cell): their
-residuals go into the coverage grid (``CoverageGrid.add_misfit``) and, with the LiDAR's hidden
-cells (``nav.occlusion``), find the hidden drops no plan's footprint may meet. The local goal
+distance to the surface the planner plans on (the fit as ``Planner.prepare`` tabulates it,
+series and residual spline) goes into the coverage grid (``CoverageGrid.add_misfit``); their
+height above the Fourier series alone, with the LiDAR's hidden cells (``nav.occlusion``),
+finds the hidden drops no plan's footprint may meet (the spline follows the observed ground,
+so a drop's far side shows below the series, not below the spline). The local goal
 (``nav.local_goal``) is tested against the same hidden ground.
+
+Until 2026-12-22 the misfit too was measured against the series alone: on the steep
+campaign's boulder fields it refused nearly every plan (the series misses a boulder by
+16-32 cm, the tabulated model by at most 5-11 cm on fully observed patches of every steep
+kind), though every pose, margin and clearance was predicted on the tabulated model.
 """
 
 from __future__ import annotations
@@ -14,8 +22,10 @@ from typing import Callable, Optional
 
 import numpy as np
 
+from uneven_planner.core.pose import Terrain
 from uneven_planner.core.terrain import FourierTerrain
 from uneven_planner.core.terrain_fit import DEFAULT_TERRAIN_MODEL, fit_terrain
+from uneven_planner.nav.body_clearance import model_heights
 from uneven_planner.nav.coverage import model_residual
 from uneven_planner.nav.horizon_config import PlannerLike, RecedingHorizonConfig
 from uneven_planner.nav.local_goal import Blocked
@@ -67,19 +77,22 @@ def _spread(points: np.ndarray, count: int) -> np.ndarray:
     return points[np.linspace(0, len(points) - 1, count).round().astype(np.int64)]
 
 
-def measure_fit(terrain: FourierTerrain, snap: dict, config: RecedingHorizonConfig,
-                footprint: float) -> Optional[HiddenDrops]:
+def measure_fit(terrain: FourierTerrain, surface: Terrain, snap: dict,
+                config: RecedingHorizonConfig, footprint: float) -> Optional[HiddenDrops]:
     """Add the fit's misfit to ``snap['coverage']``; return the hidden drops or None.
 
+    ``surface`` is the fit as the planner plans on it (``Planner.prepare``), which the
+    misfit is measured against; the drops are found against ``terrain``'s Fourier series.
     ``snap`` is the cycle's snapshot (its map ``points``, ``coverage``, ``hidden`` cells and
     tracking ``slack``); each drop is dilated by the ``footprint``'s reach, the clearance and
     the slack.
     """
     sample = _spread(snap['points'], _MISFIT_POINTS)
-    residual = model_residual(terrain, sample)
-    snap['coverage'].add_misfit(sample, np.abs(residual))
+    misfit = np.abs(sample[:, 2] - model_heights(surface, sample[:, :2]))
+    snap['coverage'].add_misfit(sample, misfit)
     if snap['hidden'] is None:
         return None
+    residual = model_residual(terrain, sample)
     return snap['hidden'].drops(sample, residual, config.hidden_drop_m,
                                 config.hidden_drop_radius,
                                 footprint + config.hidden_drop_clearance + snap['slack'],
