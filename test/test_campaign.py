@@ -79,6 +79,20 @@ def test_steep_courses_cross_the_hazard_along_the_way_and_end_on_the_moat_island
         cl.campaign_jobs(1, ('planner',), 'on', kinds='cliffs')
 
 
+def test_the_tuning_courses_are_the_steep_courses_on_the_seed_no_campaign_uses():
+    tuning = [cl.course(i, 'steep_tuning') for i in range(6)]
+    assert [c.kind for c in tuning] == list(cl.COURSE_SETS['steep'])
+    assert {c.seed for c in tuning} == {0}
+    campaign = [cl.course(i, 'steep') for i in range(6)]
+    for t, c in zip(tuning, campaign):
+        assert t.name == c.name[:-1] + '0'
+        terrain = cl.course_terrain(t.kind, 0)
+        assert cl.standable(terrain, t.start[:2], t.start[2])
+        assert cl.clear_ahead(terrain, t.start[:2], t.start[2])
+    jobs = cl.campaign_jobs(6, ('baseline',), 'on', kinds='steep_tuning')
+    assert [job.key for job in jobs] == [f'{t.name}__baseline' for t in tuning]
+
+
 def test_jobs_run_every_variant_and_planner_once_more_without_noise():
     jobs = cl.campaign_jobs(2, tuple(cl.VARIANTS), 'both')
     assert len(jobs) == 2 * (len(cl.VARIANTS) + 1)

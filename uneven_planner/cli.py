@@ -370,7 +370,8 @@ def build_parser() -> argparse.ArgumentParser:
                         'localiser stand-in, the goal in map, reached judged in truth')
     p.add_argument('--kinds', choices=tuple(COURSE_SETS), default='default',
                    help='closed-loop: the course set: default (rough and smooth kinds, '
-                        'seeded directions) or steep (the steep kinds, across the hazard)')
+                        'seeded directions), steep (the steep kinds, across the hazard) or '
+                        'steep_tuning (the steep courses on seed 0, for tuning)')
     p.add_argument('--courses', default=None, metavar='I,J',
                    help='closed-loop: run only these courses (their numbers in the names, '
                         'NN_kind_seed, below --pairs)')

@@ -5,11 +5,12 @@ Course i of the default set runs on a generated 40 m terrain of kind ``CAMPAIGN_
 campaign never uses it), from a start to a goal ``course_length(i)`` metres apart (10 to 28 m)
 along a seeded direction through the middle, the robot facing the goal. The ``steep`` set
 (``kinds='steep'``) takes ``STEEP_KINDS[i % 6]``, seed ``1 + i // 6``, along the way (the x
-axis) across the hazard, and for the closed ``moat`` to the goal on its island at the origin;
-a steep course's ends stand on standable ground (``standable``), the start facing a clear way
-out of the LiDAR's blind disc: where the way's end lies on a hazard (a boulder under the
-wheels or just ahead, an embankment's face), the end moves to the nearest standable point of a
-0.5 m grid round it, and the robot still faces the goal.
+axis) across the hazard (``steep_tuning``: the same kinds on seed 0, for tuning thresholds),
+and for the closed ``moat`` to the goal on its island at the origin; a steep course's ends
+stand on standable ground (``standable``), the start facing a clear way out of the LiDAR's
+blind disc: where the way's end lies on a hazard (a boulder under the wheels or just ahead, an
+embankment's face), the end moves to the nearest standable point of a 0.5 m grid round it,
+and the robot still faces the goal.
 Each course is run with every variant (``VARIANTS``: the planner, the planner without the
 stability cost, the planner without the body-clearance cost, the paper's models, the costmap
 baseline), with the sim's sensing noise on (``noise_seed`` = course index) and/or
@@ -47,7 +48,9 @@ from uneven_planner.sim.terrains import make_terrain, ROUGH_KINDS, SMOOTH_KINDS,
 
 TERRAIN_SIZE = 40.0
 CAMPAIGN_KINDS = ROUGH_KINDS + SMOOTH_KINDS
-COURSE_SETS = {'default': CAMPAIGN_KINDS, 'steep': STEEP_KINDS}
+# The ``*_tuning`` sets are their campaign set's kinds on seed 0, the seed thresholds are tuned
+# on (course i: kind i mod K, seed 0); the campaign sets never use seed 0.
+COURSE_SETS = {'default': CAMPAIGN_KINDS, 'steep': STEEP_KINDS, 'steep_tuning': STEEP_KINDS}
 COURSE_LENGTHS = (10.0, 15.0, 20.0, 12.0, 18.0, 28.0)
 DEFAULT_COURSES = 24
 DOMAIN_BASE = 60
@@ -144,9 +147,9 @@ def course(index: int, kinds: str = 'default') -> Course:
         raise UserError(f'unknown course set {kinds!r}; choose from {", ".join(COURSE_SETS)}')
     chosen = COURSE_SETS[kinds]
     kind = chosen[index % len(chosen)]
-    seed = 1 + index // len(chosen)
+    seed = 0 if kinds.endswith('_tuning') else 1 + index // len(chosen)
     half = 0.5 * course_length(index)  # at most 14 m: both ends >= 6 m inside the 40 m terrain
-    if kinds == 'steep':  # along the way, across the hazard; the moat's goal is its island
+    if kinds.startswith('steep'):  # along the way, across the hazard; a moat's goal: its island
         # The goal faces on along the way (from 1 m before it); the start faces the goal.
         goal = ((0.0, 0.0) if kind == 'moat'
                 else _standable_end(kind, seed, (half, 0.0), (half + 1.0, 0.0), False))
