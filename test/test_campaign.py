@@ -15,6 +15,7 @@ from uneven_planner.core.terrain_file import save_terrain, TerrainGrid
 from uneven_planner.errors import UserError
 from uneven_planner.experiments import closed_loop as cl
 from uneven_planner.ros.domain_claim import claim_domain
+from uneven_planner.ros.sim_monitor import contact_spells
 from uneven_planner.sim.terrains import make_terrain
 
 
@@ -176,6 +177,28 @@ def test_summary_compares_variants_over_the_courses_all_of_them_completed():
     assert cl.markdown(rows, summary, kinds).count(' | 0.30 |') == 1
     assert '01_rocks_1 baseline: **tipped** [picture](p.png)' in text
     assert 'uneven-planner experiment closed-loop' in text
+
+
+def test_contact_spells_begin_and_end_where_the_sim_said_clipped_to_the_run():
+    changes = [(5.0, True), (1.0, True), (2.0, False), (4.0, False), (0.5, False),
+               (7.0, True)]
+    # Sorted by time: on at 1, off at 2 and 4 (the second a repeat), on at 5 and 7 (a repeat).
+    assert contact_spells(changes, 0.0, 8.0) == [(1.0, 2.0), (5.0, 8.0)]
+    assert contact_spells(changes, 1.5, 6.0) == [(1.5, 2.0), (5.0, 6.0)]
+    assert contact_spells([], 0.0, 8.0) == []
+    assert contact_spells([(3.0, True), (3.0, False)], 0.0, 8.0) == []
+
+
+def test_strikes_are_drawn_where_contact_began_and_a_tip_where_the_run_ended():
+    executed = {'t': [10.0, 10.5, 11.0, 11.5], 'x': [0.0, 1.0, 2.0, 3.0],
+                'y': [0.0, 0.0, 1.0, 1.0]}
+    report = {'executed': executed, 'outcome': 'tipped', 'chassis_strikes_s': [10.6, 11.4]}
+    strikes, tip = cl.run_events(report)
+    assert strikes.tolist() == [[1.0, 0.0], [3.0, 1.0]]
+    assert tip.tolist() == [[3.0, 1.0]]
+    older = {'executed': executed, 'outcome': 'reached'}  # written before the key existed
+    strikes, tip = cl.run_events(older)
+    assert strikes.shape == (0, 2) and tip.shape == (0, 2)
 
 
 def test_progress_line_says_outcome_times_and_time_left():

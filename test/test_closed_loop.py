@@ -47,6 +47,7 @@ def test_sim_reaches_a_goal_beyond_one_patch(tmp_path):
     report = json.loads(report_path.read_text())
     assert report['reached'], report['outcome']
     assert not report['tipped'] and report['chassis_contact_s'] == 0.0
+    assert report['chassis_strikes_s'] == []
     assert report['final_distance_m'] <= 0.5
     assert report['replans'] >= 2  # the goal is 9 m away: more than one patch
     assert report['cmd_vel_rate_hz'] >= 20.0

@@ -562,8 +562,26 @@ def plot_margins(rows: list[dict], path: str) -> None:
     plt.close(fig)
 
 
+def run_events(report: dict) -> tuple[np.ndarray, np.ndarray]:
+    """Return where a run's chassis struck and where it tipped over: (K, 2) and (0 or 1, 2).
+
+    A strike is drawn where each spell of chassis contact began (``chassis_strikes_s``, the
+    executed sample nearest in time; reports written before 2026-12-22 carry no such key and
+    show none), a tip-over at the last executed pose (the simulator ends the run there).
+    """
+    ex = report['executed']
+    t = np.asarray(ex['t'], dtype=float)
+    xy = np.column_stack([ex['x'], ex['y']]).astype(float).reshape(-1, 2)
+    begins = np.asarray(report.get('chassis_strikes_s', []), dtype=float)
+    if not len(t) or not len(begins):
+        strikes = np.zeros((0, 2))
+    else:
+        strikes = xy[np.abs(t[None, :] - begins[:, None]).argmin(axis=1)]
+    return strikes, xy[-1:] if report['outcome'] == 'tipped' and len(t) else np.zeros((0, 2))
+
+
 def plot_kind(out_dir: str, rows: list[dict], path: str) -> None:
-    """One course, every variant: executed paths over the terrain, margins along the runs."""
+    """One course, every variant: paths, strikes and tip-overs on the terrain; margins."""
     from uneven_planner.experiments.plots import _pyplot, draw_terrain
     plt = _pyplot()
     reports = {}
@@ -583,10 +601,18 @@ def plot_kind(out_dir: str, rows: list[dict], path: str) -> None:
     terrain = os.path.join(out_dir, 'terrains', f'{rows[0]["kind"]}_{rows[0]["seed"]}.npz')
     draw_terrain(top, load_terrain(terrain), center, radius)
     bottom = fig.add_axes([0.1, 0.06, 0.85, 0.2])
+    marked = set()
     for i, (lab, report) in enumerate(reports.items()):
         ex = report['executed']
         color = f'C{i}'
         top.plot(ex['x'], ex['y'], '-', color=color, lw=1.8, label=f'{lab}: {report["outcome"]}')
+        strikes, tip = run_events(report)
+        for points, marker, what in ((strikes, 'v', 'chassis strike'),
+                                     (tip, 'X', 'tipped over')):
+            if len(points):
+                top.plot(points[:, 0], points[:, 1], marker, ms=10, color=color, mec='k',
+                         ls='none', label=None if what in marked else what)
+                marked.add(what)
         t = np.asarray(ex['t'], dtype=float)
         bottom.plot(t - (t[0] if len(t) else 0.0), ex['tipover_min_deg'], '-', color=color,
                     lw=1.0, label=lab)

@@ -50,6 +50,26 @@ def _type_name(msg_type) -> str:
     return f'{module}/msg/{msg_type.__name__}'
 
 
+def contact_spells(changes: list[tuple[float, bool]], since: float,
+                   until: float) -> list[tuple[float, float]]:
+    """Return the (begin, end) sim times in [since, until] of each spell of chassis contact.
+
+    ``changes`` are the sim's (sim time, chassis on the ground) reports, sent on every change,
+    in the order received (sorted by time, ties kept in that order); a spell still on at
+    ``until`` ends there, one begun before ``since`` begins there.
+    """
+    spells, on_since = [], None
+    for stamp, contact in sorted(changes, key=lambda change: change[0]) + [(until, False)]:
+        stamp = min(max(stamp, since), until)
+        if on_since is not None and not contact:
+            if stamp > on_since:
+                spells.append((on_since, stamp))
+            on_since = None
+        elif contact and on_since is None:
+            on_since = stamp
+    return spells
+
+
 class SimMonitor(Node):
     """Subscribes to what both nodes publish; publishes only the goal."""
 
@@ -146,20 +166,9 @@ class SimMonitor(Node):
                     continue
                 self._contacts.append((stamp, values['chassis_contact'].lower() == 'true'))
 
-    def chassis_contact_s(self, since: float, until: float) -> float:
-        """Sim seconds in [since, until] with the chassis on the ground (belly or bumper).
-
-        Integrated over the sim's status messages, which it sends on every change.
-        """
-        total, on_since = 0.0, None
-        for stamp, contact in sorted(self._contacts) + [(until, False)]:
-            stamp = min(max(stamp, since), until)
-            if on_since is not None and not contact:
-                total += stamp - on_since
-                on_since = None
-            elif contact and on_since is None:
-                on_since = stamp
-        return total
+    def chassis_contacts(self, since: float, until: float) -> list[tuple[float, float]]:
+        """Return the spells of chassis contact in [since, until] (``contact_spells``)."""
+        return contact_spells(self._contacts, since, until)
 
     def _on_diagnostics(self, msg: DiagnosticArray) -> None:
         for status in msg.status:

@@ -240,6 +240,7 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
     cmd_sim, cmd_wall = monitor.cmd_rates()
     duration = float(track[-1, 0] - t_goal) if len(track) else 0.0
     path = path_length(track)
+    contacts = monitor.chassis_contacts(t_goal, float(track[-1, 0]) if len(track) else t_goal)
     return {
         'reached': outcome == 'reached',
         'tipped': outcome == 'tipped',
@@ -247,8 +248,8 @@ def _report(run: SimRun, monitor, outcome: str, t_goal: float, startup_s: float,
         **monitor.final_errors(run.goal, in_truth=run.localizer),
         'time_s': duration,
         'path_length_m': path,
-        'chassis_contact_s': monitor.chassis_contact_s(t_goal, float(track[-1, 0]) if len(track)
-                                                       else t_goal),
+        'chassis_contact_s': sum(end - begin for begin, end in contacts),
+        'chassis_strikes_s': [begin for begin, _ in contacts],
         'mean_speed_mps': path / duration if duration > 0 else 0.0,
         'replans_per_s': len(monitor.replan_latencies_ms) / duration if duration > 0 else 0.0,
         'planner_message': monitor.planner_message,
