@@ -70,7 +70,18 @@ class SimClockHarness(PlannerHarness):
         return future.result()
 
     def state(self):
-        return self.call(self.get_state, GetState.Request(), 10.0).current_state.label
+        """The node's lifecycle state, asked up to three times (get_state is idempotent).
+
+        A reply sent before the server has matched this client's reply reader is dropped
+        (the child logs "failed to send response (timeout): client will not receive
+        response"; seen on the first call after ``wait_for_service`` in a clean-clone run).
+        """
+        assert self.get_state.wait_for_service(timeout_sec=30.0)
+        for _ in range(3):
+            future = self.get_state.call_async(GetState.Request())
+            if self.spin(10.0, until=future.done):
+                return future.result().current_state.label
+        raise AssertionError(f'no answer from {self.get_state.srv_name} in three tries')
 
     def transition(self, transition_id, seconds=30.0):
         request = ChangeState.Request(transition=Transition(id=transition_id))
