@@ -48,9 +48,12 @@ from uneven_planner.sim.terrains import make_terrain, ROUGH_KINDS, SMOOTH_KINDS,
 
 TERRAIN_SIZE = 40.0
 CAMPAIGN_KINDS = ROUGH_KINDS + SMOOTH_KINDS
-# The ``*_tuning`` sets are their campaign set's kinds on seed 0, the seed thresholds are tuned
-# on (course i: kind i mod K, seed 0); the campaign sets never use seed 0.
 COURSE_SETS = {'default': CAMPAIGN_KINDS, 'steep': STEEP_KINDS, 'steep_tuning': STEEP_KINDS}
+# Sets whose courses run along the way across the hazard (the rest: seeded directions).
+ALONG_THE_WAY = ('steep', 'steep_tuning')
+# Sets on seed 0, the seed thresholds are tuned on (course i: kind i mod K); the campaign sets
+# take seed 1 + i // K and never use it.
+TUNING_SETS = ('steep_tuning',)
 COURSE_LENGTHS = (10.0, 15.0, 20.0, 12.0, 18.0, 28.0)
 DEFAULT_COURSES = 24
 DOMAIN_BASE = 60
@@ -147,9 +150,9 @@ def course(index: int, kinds: str = 'default') -> Course:
         raise UserError(f'unknown course set {kinds!r}; choose from {", ".join(COURSE_SETS)}')
     chosen = COURSE_SETS[kinds]
     kind = chosen[index % len(chosen)]
-    seed = 0 if kinds.endswith('_tuning') else 1 + index // len(chosen)
+    seed = 0 if kinds in TUNING_SETS else 1 + index // len(chosen)
     half = 0.5 * course_length(index)  # at most 14 m: both ends >= 6 m inside the 40 m terrain
-    if kinds.startswith('steep'):  # along the way, across the hazard; a moat's goal: its island
+    if kinds in ALONG_THE_WAY:  # across the hazard; a moat's goal is its island
         # The goal faces on along the way (from 1 m before it); the start faces the goal.
         goal = ((0.0, 0.0) if kind == 'moat'
                 else _standable_end(kind, seed, (half, 0.0), (half + 1.0, 0.0), False))
